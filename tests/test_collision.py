@@ -84,3 +84,25 @@ def crosses_plate(s, e, half=1.0):
     t = s[2] / (s[2] - e[2])
     q = s + t * (e - s)
     return max(abs(q[0]), abs(q[1])) <= half
+
+
+def test_within_agrees_with_the_exact_distance(shell):
+    rng = np.random.default_rng(7)
+    pts = rng.uniform([-1.3, -1.3, -0.3], [1.3, 1.3, 0.3], size=(2000, 3))
+    for radius in (0.02, 0.05, 0.2):
+        d = shell.distance(pts)
+        clear_cut = np.abs(d - radius) > 1e-9
+        assert (shell.within(pts, radius) == (d < radius))[clear_cut].all()
+    # a point right above the centre, and one beyond the corner at distance sqrt(2) * 0.1
+    assert shell.within(np.array([[0.0, 0.0, 0.049], [1.1, 1.1, 0.0]]), 0.05).tolist() == [True, False]
+    assert shell.within(np.array([[1.1, 1.1, 0.0]]), 0.15).tolist() == [True]
+    assert shell.within(np.zeros((0, 3)), 0.05).shape == (0,)
+
+
+def test_shells_are_shared_per_mesh_and_margin():
+    mesh = plate()
+    a = SafetyShell.of(mesh, 0.05)
+    assert SafetyShell.of(mesh, 0.05) is a
+    assert SafetyShell.of(mesh, 0.04) is not a
+    assert SafetyShell.of(plate(), 0.05) is not a  # equal geometry, another part
+    assert a.part is SafetyShell(mesh, 0.05).part  # the part's own trimesh is shared too

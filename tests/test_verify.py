@@ -318,7 +318,8 @@ def test_registers_and_imports_no_planner_code():
     assert {p.name for p in stage.params} == {"density", "min_per_face", "chunk", "tolerance"}
     tree = ast.parse((ROOT / "workbench" / "stages" / "verify.py").read_text())
     local = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.level}
-    assert local <= {None, "api", "model", "params"}  # "from .. import hookimpl" -> None
+    # "from .. import hookimpl" -> None; raycast only shares the part's ray scene
+    assert local <= {None, "api", "model", "params", "raycast"}
     absolute = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import)
                 for a in n.names}
     assert absolute <= {"math", "time", "numpy", "trimesh", "scipy"}

@@ -20,6 +20,8 @@ part (rtree closest points), an independent check of the shell test.
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +30,11 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from .model import Mesh
+from .raycast import part_tree, part_trimesh
+
+SHELLS_KEPT = 2
+_shells: "OrderedDict[tuple[int, float], SafetyShell]" = OrderedDict()
+_shells_lock = threading.Lock()
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -50,9 +57,26 @@ class SafetyShell:
             raise ValueError("margin must be positive")
         self.mesh = mesh
         self.margin = float(margin)
-        self.part = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+        self.part = part_trimesh(mesh)
         self.shell = self._build()
         self._ray = self.shell.ray
+
+    @classmethod
+    def of(cls, mesh: Mesh, margin: float) -> "SafetyShell":
+        """The shell of ``mesh`` at ``margin``, shared with the last few callers (a re-plan
+        after a parameter change reuses its part's shell and ray scene)."""
+        key = (id(mesh), float(margin))
+        with _shells_lock:
+            shell = _shells.get(key)
+            if shell is not None and shell.mesh is mesh:
+                _shells.move_to_end(key)
+                return shell
+        shell = cls(mesh, margin)
+        with _shells_lock:
+            _shells[key] = shell  # the shell holds the mesh, so its id stays unique while kept
+            while len(_shells) > SHELLS_KEPT:
+                _shells.popitem(last=False)
+        return shell
 
     def _build(self) -> trimesh.Trimesh:
         v, f, m = self.mesh.vertices, self.mesh.faces, self.margin
@@ -117,6 +141,26 @@ class SafetyShell:
         out = np.empty(len(points))
         for lo in range(0, len(points), 256):  # trimesh caps the rtree candidates per call
             out[lo:lo + 256] = trimesh.proximity.closest_point(self.part, points[lo:lo + 256])[1]
+        return out
+
+    def within(self, points: np.ndarray, radius: float) -> np.ndarray:
+        """(m,) bool: the part surface comes closer than ``radius`` to ``points : (m, 3)``.
+
+        Only triangles whose bounding boxes meet the point's box of half-size ``radius`` are
+        measured, so points far from the part cost one rtree query each.
+        """
+        points = np.asarray(points, np.float64).reshape(-1, 3)
+        out = np.zeros(len(points), bool)
+        if len(points) == 0:
+            return out
+        tri, counts = part_tree(self.mesh).intersection_v(points - radius, points + radius)
+        if len(tri) == 0:
+            return out
+        owner = np.repeat(np.arange(len(points)), counts.astype(np.int64))
+        tri = tri.astype(np.int64)
+        nearest = trimesh.triangles.closest_point(self.mesh.triangles[tri], points[owner])
+        near = np.linalg.norm(nearest - points[owner], axis=1) < radius
+        out[np.unique(owner[near])] = True
         return out
 
     def clearance(self, a: np.ndarray, b: np.ndarray, spacing: float | None = None) -> np.ndarray:
@@ -205,7 +249,8 @@ def detour_costs(points: np.ndarray, shell: SafetyShell, clearance: float | None
     n = len(points)
     grow = clearance if clearance is not None else 10 * shell.margin
     way = box_waypoints(shell.mesh, grow, per_side)
-    way = way[shell.distance(way) > shell.margin] if len(way) else way
+    if grow <= shell.margin:  # otherwise the box is farther than the margin from every point of the part
+        way = way[~shell.within(way, shell.margin)]
     nodes = np.concatenate([points, way])
     N = len(nodes)
     i, j = np.triu_indices(N, 1)

@@ -66,6 +66,7 @@ class Problem:
     detours: DetourCosts | None = None
     shell: SafetyShell | None = None
     seconds: float = 0.0
+    too_close: np.ndarray | None = None
 
 
 def problem_from(inputs: dict, params: dict, progress) -> Problem:
@@ -77,17 +78,18 @@ def problem_from(inputs: dict, params: dict, progress) -> Problem:
         raise InputError(f"selection refers to viewpoints outside 0..{len(views) - 1}")
     points = check_points(views.positions[ids])
     cost = euclidean_matrix(points)
-    detours = shell = None
+    detours = shell = too_close = None
     if params.get("cost") == "collision" and len(ids) > 1:
         progress(0, 1, "collision tests")
-        shell = SafetyShell(inputs["mesh"], params["margin"])
+        shell = SafetyShell.of(inputs["mesh"], params["margin"])
         detours = detour_costs(points, shell)
         cost = detours.cost
-        close = np.flatnonzero(shell.distance(points) < params["margin"])
-        if len(close):
+        too_close = shell.within(points, params["margin"])
+        if too_close.any():
+            close = np.flatnonzero(too_close)
             progress.warn(f"viewpoints {ids[close][:5].tolist()} lie within the {params['margin']} m "
                           "safety margin of the part; their segments are flagged")
-    return Problem(ids, points, cost, detours, shell, time.perf_counter() - t0)
+    return Problem(ids, points, cost, detours, shell, time.perf_counter() - t0, too_close)
 
 
 def make_tour(prob: Problem, order: np.ndarray, groups: np.ndarray, method: str, params: dict,
@@ -103,8 +105,7 @@ def make_tour(prob: Problem, order: np.ndarray, groups: np.ndarray, method: str,
         blocked = prob.detours.blocked[a, b].copy()
         flagged = prob.detours.unreachable[a, b].copy()
         margin = params["margin"]
-        too_close = prob.shell.distance(prob.points) < margin
-        flagged |= too_close[a] | too_close[b]
+        flagged |= prob.too_close[a] | prob.too_close[b]
         way = tuple(prob.detours.path(int(i), int(j)) for i, j in zip(a, b))
         n = len(prob.ids)
         iu = np.triu_indices(n, 1)

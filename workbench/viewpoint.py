@@ -22,11 +22,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import trimesh
 
 from .bbox import Box, bounding_box
 from .errors import InputError
 from .model import Mesh, Patches
+from .raycast import part_rays
 from .sensor import Sensor
 
 RAY_CHUNK = 200_000
@@ -238,7 +238,7 @@ class RayTest:
     """
 
     def __init__(self, mesh: Mesh):
-        intersector = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).ray
+        intersector = part_rays(mesh)
         self._ray = intersector
         self.engine = type(intersector).__module__.rsplit(".", 1)[-1]
         self._v0 = mesh.triangles[:, 0]

@@ -29,12 +29,12 @@ import math
 import time
 
 import numpy as np
-import trimesh
 
 from .. import hookimpl
 from ..api import Stage
 from ..model import Coverage, Mesh, Patches, Selection, Viewpoints
 from ..params import Param
+from ..raycast import part_rays
 
 PARAMS = (
     Param("density", "float", 2000.0, unit="1/m^2", min=10.0, max=1e6,
@@ -249,7 +249,7 @@ def verify(mesh: Mesh, patches: Patches, viewpoints: Viewpoints, selection: Sele
                                        int(params["min_per_face"]))
     total = len(points)
     progress(0, 1, f"{total} samples on {m} faces")
-    ray = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).ray
+    ray = part_rays(mesh)
     embree = type(ray).__module__.endswith("ray_pyembree")
     if not embree:
         progress.warn("embree is not installed: ray casting uses trimesh's slow fallback")
