@@ -121,7 +121,7 @@ def main() -> int:
 
     wall, stages, reran = asyncio.run(bench_replan())
     med = statistics.median(wall)
-    ok = "ok" if med <= REPLAN_TARGET_S else "OVER"
+    ok = "ok" if max(wall) <= REPLAN_TARGET_S else "OVER"  # the target holds for every change
     print("re-plan after a theta_th change, bpillar.wrl, through the app")
     print(f"  change -> results on screen: median {med:.3f} s, max {max(wall):.3f} s over {len(wall)} changes "
           f"(target <= {REPLAN_TARGET_S:.0f} s: {ok})")

@@ -350,23 +350,39 @@ def test_hood_sample_part():
     assert covered.all()
 
 
-def test_replan_reuses_unchanged_patches_and_gives_the_same_views():
-    """A theta_th change re-plans only changed patches; the result equals a cold run."""
+def test_replan_reuses_unchanged_patches_and_gives_the_same_views(monkeypatch):
+    """A theta_th change re-plans only changed patches, occlusion included; the result and its
+    stats equal a cold run."""
     from workbench.pipeline import Pipeline
     from workbench.plugins import load_registry
     from workbench.stages import view_cells
+    from workbench.viewpoint import RayTest
 
+    cast = []
+    visible = RayTest.visible
+    monkeypatch.setattr(RayTest, "visible", lambda self, o, p, f: cast.append(len(p)) or visible(self, o, p, f))
     part = Path(__file__).resolve().parents[1] / "sample_parts" / "bpillar.wrl"
+    view_cells._MEMO.clear()
     warm = Pipeline(load_registry())
     warm.open(part)
     warm.run("view")
-    warm.set("merge.theta_th", 40)
+    warm.set("merge.theta_th", 30)
+    cast.clear()
     reused = warm.run("view").artifacts["viewpoints"]
+    cast_warm = sum(cast)
     view_cells._MEMO.clear()
     cold = Pipeline(load_registry())
     cold.open(part)
-    cold.set("merge.theta_th", 40)
+    cold.set("merge.theta_th", 30)
+    cast.clear()
     fresh = cold.run("view").artifacts["viewpoints"]
+    assert sum(cast) == fresh.stats["rays"] == reused.stats["rays"]
+    assert 0 < cast_warm < fresh.stats["rays"]  # the unchanged patches cast no ray
+    volatile = {"seconds"}
+    assert ({k: v for k, v in reused.stats.items() if k not in volatile and k != "cell_area"
+             and k != "cell_index"}
+            == {k: v for k, v in fresh.stats.items() if k not in volatile and k != "cell_area"
+                and k != "cell_index"})
     assert len(reused) == len(fresh) > 0
     assert np.array_equal(reused.positions, fresh.positions)
     assert np.array_equal(reused.directions, fresh.directions)

@@ -440,10 +440,12 @@ class _Occlusion:
         self.size = 0
         self.blocked: list = []
         self.reaims = self.reaim_tries = 0
+        self.cost: dict = {}  # key -> [rays cast, tilts tried, re-aimed] for that candidate
 
     def add(self, key, lay: "_PatchCells", view: View) -> None:
         self.pending.append((key, lay, view, lay.sample_rows(key[1])))
         self.size += len(self.pending[-1][3])
+        self.cost[key] = [len(self.pending[-1][3]), 0, 0]
         if self.size >= RAY_CHUNK:
             self.flush()
 
@@ -472,19 +474,26 @@ class _Occlusion:
             planned[key] = (f"occluded: {int((~seen).sum())} of {len(seen)} sample points of the "
                             f"cells are hidden from the viewpoint at standoff {view.standoff:.3g} m "
                             f"and from all {len(fronts)} tilted lines of sight tried")
+            cost = self.cost[key]
             for front in fronts:
                 self.reaim_tries += 1
+                cost[1] += 1
                 tilted = plan_view(points, normals, front, self.sensor)
-                if isinstance(tilted, View) and self.rays.visible(tilted.position, samples, faces).all():
-                    planned[key] = tilted
-                    self.reaims += 1
-                    break
+                if isinstance(tilted, View):
+                    cost[0] += len(samples)
+                    if self.rays.visible(tilted.position, samples, faces).all():
+                        planned[key] = tilted
+                        self.reaims += 1
+                        cost[2] = 1
+                        break
 
 
 MEMO_PATCHES = 512
-"""Patches whose clipped cells and bounding-box views are kept between runs. A patch that a
-new theta_th leaves unchanged (same faces of the same mesh, same D_in, field and sensor) reuses
-them, so a re-plan only computes what changed; occlusion is always re-checked."""
+"""Patches whose clipped cells, bounding-box views and occlusion outcomes are kept between runs.
+A patch that a new theta_th leaves unchanged (same faces of the same mesh, same D_in, field and
+sensor) reuses them, so a re-plan only computes what changed. An occlusion outcome is a function
+of the whole mesh and the candidate, both in the key; it is kept with the rays and tilts it cost,
+so the stats of a re-plan equal those of a fresh run."""
 _MEMO: OrderedDict = OrderedDict()
 _MEMO_LOCK = threading.Lock()
 
@@ -534,13 +543,13 @@ def run(inputs, params, progress) -> Viewpoints:
         if memo is None:
             tick(f"patch {patch.id + 1}/{n}: clipping {len(patch.faces)} faces to "
                  f"{grid.rows} x {grid.columns} cells")
-            memo = (clip_to_grid(mesh, faces, grid, tick), {})
+            memo = (clip_to_grid(mesh, faces, grid, tick), {}, {})
             with _MEMO_LOCK:
                 _MEMO[key] = memo
                 while len(_MEMO) > MEMO_PATCHES:
                     _MEMO.popitem(last=False)
         layouts.append(_PatchCells(mesh, patch, grid, memo[0], params["occlusion"]))
-        plans_of.append(memo[1])
+        plans_of.append(memo[1:])
     offsets = np.cumsum([0] + [int(lay.occupied.sum()) for lay in layouts])
     global_of = [np.cumsum(lay.occupied) - 1 + off for lay, off in zip(layouts, offsets)]
 
@@ -548,8 +557,9 @@ def run(inputs, params, progress) -> Viewpoints:
     occl = _Occlusion(rays, sensor) if rays else None
     planned: dict = {}   # (patch, block) -> View, or the failure reason
     failures = dict(fov=0, focus=0, resolution=0)
+    reused = np.zeros(3, np.int64)  # rays, tilts tried, re-aimed: of occlusion outcomes reused
     per_patch, order = [], []
-    for lay, count, plans in zip(layouts, n_gs, plans_of):
+    for lay, count, (plans, seen) in zip(layouts, n_gs, plans_of):
         pid = lay.patch.id
         subs = generating_subpatches(lay.grid.rows, lay.grid.columns, N_f, M_f)
         blocks = tight_blocks(lay.occupied.reshape(lay.grid.rows, lay.grid.columns), subs)
@@ -570,7 +580,10 @@ def run(inputs, params, progress) -> Viewpoints:
                 planned[key] = view.reason
                 continue
             planned[key] = view
-            if occl:
+            if occl and block in seen:
+                planned[key], cost = seen[block]
+                reused += cost
+            elif occl:
                 occl.add(key, lay, view)
         per_patch.append(dict(patch=pid, rows=lay.grid.rows, columns=lay.grid.columns,
                               width=lay.grid.width, length=lay.grid.length,
@@ -579,6 +592,8 @@ def run(inputs, params, progress) -> Viewpoints:
                               distinct_subpatches=len(distinct)))
     if occl:
         occl.reaim(planned, progress)
+        for key, cost in occl.cost.items():
+            plans_of[key[0]][1][key[1]] = (planned[key], cost)
     failures["occluded"] = sum(1 for v in planned.values() if isinstance(v, str)
                                and v.startswith("occluded"))
 
@@ -627,9 +642,10 @@ def run(inputs, params, progress) -> Viewpoints:
                  empty_subpatches=sum(e["empty_subpatches"] for e in per_patch),
                  distinct_subpatches=len(order), infeasible=failures, candidates=k,
                  patches=per_patch, uncovered_cells=uncovered_cells, cell_index=cell_index,
-                 cell_area=cell_area, rays=rays.rays if rays else 0,
-                 ray_engine=rays.engine if rays else "", reaims=occl.reaims if occl else 0,
-                 reaim_tries=occl.reaim_tries if occl else 0, seconds=seconds)
+                 cell_area=cell_area, rays=int(rays.rays + reused[0]) if rays else 0,
+                 ray_engine=rays.engine if rays else "",
+                 reaims=int(occl.reaims + reused[2]) if occl else 0,
+                 reaim_tries=int(occl.reaim_tries + reused[1]) if occl else 0, seconds=seconds)
     return Viewpoints(
         positions=np.array([v.position for _, v in views], dtype=np.float64).reshape(k, 3),
         directions=np.array([v.direction for _, v in views], dtype=np.float64).reshape(k, 3),
