@@ -25,7 +25,7 @@ import numpy as np
 
 from .bbox import Box, bounding_box
 from .errors import InputError
-from .model import Mesh, Patches
+from .model import Mesh, Patches, Viewpoints
 from .raycast import part_rays
 from .sensor import Sensor
 
@@ -278,6 +278,29 @@ class RayTest:
                 clear[other] = t >= dist[other] - HIT_TOLERANCE
             ok[start:stop] = clear
         return ok
+
+
+def viewpoints_of(views: list[tuple[int, View, np.ndarray]], sensor: Sensor, method: str,
+                  uncovered_faces: np.ndarray, uncovered_reasons: tuple, stats: dict,
+                  **fields) -> Viewpoints:
+    """The Viewpoints artifact of planned ``(patch id, View, faces : (f,) int)`` in order;
+    ``fields`` are the method's own (``cells``, ``cell_patch``)."""
+    k = len(views)
+    return Viewpoints(
+        positions=np.array([v.position for _, v, _ in views], dtype=np.float64).reshape(k, 3),
+        directions=np.array([v.direction for _, v, _ in views], dtype=np.float64).reshape(k, 3),
+        ups=np.array([v.up for _, v, _ in views], dtype=np.float64).reshape(k, 3),
+        standoffs=np.array([v.standoff for _, v, _ in views], dtype=np.float64).reshape(k),
+        patch=np.array([pid for pid, _, _ in views], dtype=np.int64).reshape(k),
+        faces=tuple(np.asarray(f, dtype=np.int64) for _, _, f in views),
+        bound_by=tuple(v.bound_by for _, v, _ in views),
+        sensor=sensor,
+        uncovered_faces=np.asarray(uncovered_faces, dtype=np.int64),
+        uncovered_reasons=tuple(uncovered_reasons),
+        method=method,
+        stats=stats,
+        **fields,
+    )
 
 
 def check_patches(mesh: Mesh, patches: Patches) -> None:

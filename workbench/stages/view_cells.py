@@ -77,7 +77,7 @@ from ..model import Mesh, Patch, Viewpoints
 from ..params import Param
 from ..sensor import Sensor
 from ..viewpoint import (RAY_CHUNK, Failure, RayTest, View, check_patches, flatness_warning,
-                         plan_view, polygon_samples, tilted_fronts)
+                         plan_view, polygon_samples, tilted_fronts, viewpoints_of)
 
 PARAMS = (
     Param("D_in", "float", 0.1, unit="m", min=0.005, max=2.0,
@@ -646,22 +646,10 @@ def run(inputs, params, progress) -> Viewpoints:
                  ray_engine=rays.engine if rays else "",
                  reaims=int(occl.reaims + reused[2]) if occl else 0,
                  reaim_tries=int(occl.reaim_tries + reused[1]) if occl else 0, seconds=seconds)
-    return Viewpoints(
-        positions=np.array([v.position for _, v in views], dtype=np.float64).reshape(k, 3),
-        directions=np.array([v.direction for _, v in views], dtype=np.float64).reshape(k, 3),
-        ups=np.array([v.up for _, v in views], dtype=np.float64).reshape(k, 3),
-        standoffs=np.array([v.standoff for _, v in views], dtype=np.float64).reshape(k),
-        patch=np.array([pid for pid, _ in views], dtype=np.int64).reshape(k),
-        faces=tuple(faces_of),
-        bound_by=tuple(v.bound_by for _, v in views),
-        sensor=sensor,
-        uncovered_faces=uncovered,
-        uncovered_reasons=tuple(face_reason[f] for f in uncovered.tolist()),
-        cells=tuple(cells_of),
-        cell_patch=cell_patch,
-        method="view_cells",
-        stats=stats,
-    )
+    return viewpoints_of([(pid, view, faces) for (pid, view), faces in zip(views, faces_of)],
+                         sensor, "view_cells", uncovered,
+                         tuple(face_reason[f] for f in uncovered.tolist()), stats,
+                         cells=tuple(cells_of), cell_patch=cell_patch)
 
 
 @hookimpl

@@ -47,7 +47,7 @@ from ..model import Mesh, Viewpoints
 from ..params import Param
 from ..sensor import Sensor
 from ..viewpoint import (Failure, RayTest, View, check_patches, flatness_warning, plan_view,
-                         polygon_samples, tilted_fronts)
+                         polygon_samples, tilted_fronts, viewpoints_of)
 
 PARAMS = (
     Param("max_depth", "int", 12, min=1, max=30,
@@ -224,8 +224,7 @@ class _Planner:
         """Record a viewpoint for ``item``'s faces (only those where ``keep`` is True)."""
         faces = item.faces if keep is None else item.faces[keep]
         self.stats["occlusion_views_added"] += item.extra
-        self.views.append((view.position, view.direction, view.up, view.standoff, patch_id,
-                           np.sort(faces), view.bound_by))
+        self.views.append((patch_id, view, np.sort(faces)))
 
 
 def run(inputs, params, progress) -> Viewpoints:
@@ -249,27 +248,14 @@ def run(inputs, params, progress) -> Viewpoints:
     progress(n, n, f"{len(planner.views)} viewpoints")
 
     k = len(planner.views)
-    cols = list(zip(*planner.views)) if k else [()] * 7
     seconds = time.perf_counter() - start
     uncovered = np.concatenate(planner.uncovered) if planner.uncovered else np.zeros(0, np.int64)
     order = np.argsort(uncovered, kind="stable")
     stats = dict(planner.stats, rays=rays.rays if rays else 0, seconds=seconds,
                  viewpoints_per_second=k / seconds if seconds > 0 else 0.0,
                  ray_engine=rays.engine if rays else "")
-    return Viewpoints(
-        positions=np.array(cols[0], dtype=np.float64).reshape(k, 3),
-        directions=np.array(cols[1], dtype=np.float64).reshape(k, 3),
-        ups=np.array(cols[2], dtype=np.float64).reshape(k, 3),
-        standoffs=np.array(cols[3], dtype=np.float64).reshape(k),
-        patch=np.array(cols[4], dtype=np.int64).reshape(k),
-        faces=tuple(cols[5]),
-        bound_by=tuple(cols[6]),
-        sensor=sensor,
-        uncovered_faces=uncovered[order].astype(np.int64),
-        uncovered_reasons=tuple(planner.reasons[j] for j in order),
-        method="view_recursive",
-        stats=stats,
-    )
+    return viewpoints_of(planner.views, sensor, "view_recursive", uncovered[order],
+                         tuple(planner.reasons[j] for j in order), stats)
 
 
 @hookimpl
