@@ -42,6 +42,30 @@ Shape { geometry IndexedFaceSet { coord Coordinate { point [0.2 0 0, 0.4 0 0.04,
 """
 
 
+def _spin(n: int) -> int:
+    total = 0
+    for i in range(n):
+        total += i * i % 7
+    return total
+
+
+def machine_ceiling(tasks: int = 4, n: int = 3_000_000) -> float:
+    """Speed-up of 2 processes over 1 on a pure-Python CPU loop: what this machine gives two
+    independent single-threaded jobs right now (1.0 if the second core is busy elsewhere)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(2) as pool:
+        list(pool.map(_spin, [1000, 1000]))  # start both processes first
+        t0 = time.perf_counter()
+        for _ in range(tasks):
+            _spin(n)
+        t_one = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        list(pool.map(_spin, [n] * tasks))
+        t_two = time.perf_counter() - t0
+    return t_one / t_two
+
+
 def serial(runs: list[batch.Run], out: Path) -> tuple[float, list[dict]]:
     t0 = time.perf_counter()
     rows = [batch.execute(run, str(out)) for run in runs]
@@ -64,6 +88,8 @@ def main() -> int:
     grid = {"merge.theta_th": [30.0, 45.0]}
     runs = batch.plan_runs(parts, grid)
     print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start")
+    ceiling = machine_ceiling()
+    print(f"machine ceiling: 2 processes of a pure-Python loop run {ceiling:.2f}x faster than 1")
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -90,7 +116,8 @@ def main() -> int:
     print(f"\nspeed-up: {len(runs)} full plans ({len(parts)} parts x theta_th 30, 45), {ok} ok, "
           f"results identical to serial: {'yes' if same else 'NO'}")
     print(f"  serial in-process          {t_serial:8.2f} s")
-    print(f"  LocalCluster, 2 workers    {t_batch:8.2f} s   speed-up {t_serial / t_batch:.2f}x")
+    print(f"  LocalCluster, 2 workers    {t_batch:8.2f} s   speed-up {t_serial / t_batch:.2f}x "
+          f"({t_serial / t_batch / ceiling:.0%} of the machine ceiling {ceiling:.2f}x)")
     print(f"  cluster start              {t_start:8.2f} s   (+ first tasks, worker imports: {t_warm:.2f} s)")
     print(f"  with start and warm-up     {t_start + t_warm + t_batch:8.2f} s   speed-up "
           f"{t_serial / (t_start + t_warm + t_batch):.2f}x")
