@@ -14,7 +14,7 @@ import sys
 import numpy as np
 
 from ..errors import InputError
-from . import CalibrationError
+from . import CalibrationError, tasks
 from . import io as cio
 
 SUBCOMMANDS = ("localize", "tsai", "handeye", "blobs")
@@ -46,10 +46,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                       help="coplanar method (zw = 0); default: chosen from the data")
     kind.add_argument("--noncoplanar", dest="coplanar", action="store_false", help="non-coplanar method")
     ts.add_argument("--sensor", nargs=4, type=float, metavar=("NCX", "NFX", "DX", "DY"),
-                    default=(576, 576, 0.023, 0.023),
+                    default=tasks.TSAI_SENSOR,
                     help="sensor elements, pixels per line, element spacing x and y in mm "
                          "(default: Willson's test camera 576 576 0.023 0.023)")
-    ts.add_argument("--size", nargs=2, type=int, metavar=("W", "H"), default=(576, 384),
+    ts.add_argument("--size", nargs=2, type=int, metavar=("W", "H"), default=tasks.TSAI_SIZE,
                     help="image size in pixels (default 576 384)")
     ts.add_argument("--centre", nargs=2, type=float, metavar=("CX", "CY"),
                     help="initial image centre in pixels (default: the image middle)")
@@ -94,85 +94,47 @@ def _fmt(T: np.ndarray) -> str:
 
 def _write(args, cal: cio.Calibration) -> None:
     if args.out:
-        try:
-            cio.write_calibration(args.out, cal)
-        except OSError as exc:
-            raise CalibrationError(exc.strerror or str(exc), path=args.out) from None
+        tasks.write(args.out, cal)
         print(f"wrote {args.out}")
 
 
 def cmd_localize(args) -> int:
-    from .localize import localize
-
-    res = localize(cio.read_points(args.base), cio.read_points(args.world), method=args.method)
-    s = cio.UNITS[args.units]
-    T = res.T
-    T[:3, 3] *= s
+    done = tasks.localize_files(args.base, args.world, method=args.method, units=args.units)
+    res = done.result
+    T = done.calibration.T_world_base
     print(f"T_world_base ({args.method}, {len(res.errors)} points), metres:\n{_fmt(T)}")
     print(f"residuals: rms {res.rms:.4g} {args.units}, max {res.max_error:.4g} {args.units}")
-    _write(args, cio.Calibration(T_world_base=T, report={"localize": {
-        "method": args.method, "points": len(res.errors), "rms_m": res.rms * s, "max_m": res.max_error * s,
-        "base": str(args.base), "world": str(args.world)}}))
+    _write(args, done.calibration)
     return 0
 
 
 def cmd_tsai(args) -> int:
-    from . import tsai
-
-    world, image = cio.read_tsai_data(args.data)
-    sensor = tsai.Sensor(*args.sensor)
-    centre = args.centre if args.centre is not None else (args.size[0] / 2.0, args.size[1] / 2.0)
-    res = tsai.calibrate(world, image, sensor, centre, coplanar=args.coplanar,
-                         optimize_centre=not args.fix_centre, optimize_sx=args.optimize_sx,
-                         objective=args.objective, converge=not args.willson)
+    done = tasks.tsai_file(args.data, sensor=args.sensor, size=args.size, centre=args.centre,
+                           coplanar=args.coplanar, fix_centre=args.fix_centre, optimize_sx=args.optimize_sx,
+                           objective=args.objective, willson=args.willson, units=args.units)
+    res = done.result
     kind = "coplanar" if res.coplanar else "non-coplanar"
-    print(f"Tsai RAC, {kind}, {len(world)} points, refined: {', '.join(res.optimized)}")
+    print(f"Tsai RAC, {kind}, {len(res.world)} points, refined: {', '.join(res.optimized)}")
     print(f"f = {res.f:.6f} {args.units}   kappa1 = {res.kappa1:.6e} 1/{args.units}^2   sx = {res.sx:.7f}")
     print(f"Cx, Cy = {res.Cx:.4f}, {res.Cy:.4f} px   T = {np.array2string(res.T, precision=4)} {args.units}")
     print(f"R (Rx, Ry, Rz) = {np.array2string(np.degrees(res.rpy), precision=4)} deg")
     print(f"reprojection error: mean {res.mean_error:.4f}  rms {res.rms_error:.4f}  max {res.max_error:.4f} px")
-    s = cio.UNITS[args.units]
-    Tcw = res.T_camera_world
-    Tcw[:3, 3] *= s
-    camera = cio.Camera(int(args.size[0]), int(args.size[1]), res.K, "tsai", (res.kappa1_normalized,))
-    _write(args, cio.Calibration(camera=camera, report={"camera": {
-        "method": f"tsai-{kind}", "points": len(world), "f_m": res.f * s, "kappa1_per_m2": res.kappa1 / s ** 2,
-        "sx": res.sx, "reprojection_mean_px": res.mean_error, "reprojection_rms_px": res.rms_error,
-        "reprojection_max_px": res.max_error, "T_camera_world": Tcw, "data": str(args.data)}}))
+    _write(args, done.calibration)
     return 0
 
 
 def cmd_handeye(args) -> int:
-    from . import handeye
-
-    robot = cio.read_matrices(args.robot)
-    camera = cio.read_matrices(args.camera)
-    s = cio.UNITS[args.units]
-    robot, camera = cio.scale_poses(robot, s), cio.scale_poses(camera, s)  # metres from here on
-    if args.robot_poses == "base-in-hand":
-        robot = handeye.invert(robot)
-    W = None
-    if args.world_base:
-        W = cio.read_calibration(args.world_base).T_world_base
-        if W is None:
-            raise CalibrationError("the file has no T_world_base", path=args.world_base)
-    elif args.method == "direct":
-        raise CalibrationError("the direct method needs --world-base FILE with T_world_base")
-    methods = [args.method] + ([m for m in handeye.METHODS if m != args.method and (m != "direct" or W is not None)]
-                               if args.compare else [])
-    results = [handeye.calibrate(robot, camera, m, T_world_base=W) for m in methods]
-    best = results[0]
-    print(f"{'method':<11} {'rms rot deg':>11} {'rms trans mm':>12}   (grid pose spread over {len(robot)} stations)")
-    for r in results:
+    done = tasks.handeye_files(args.robot, args.camera, method=args.method, robot_poses=args.robot_poses,
+                               world_base=args.world_base, compare=args.compare, units=args.units)
+    best = done.result
+    stations = len(best.rotation_residuals)
+    print(f"{'method':<11} {'rms rot deg':>11} {'rms trans mm':>12}   (grid pose spread over {stations} stations)")
+    for r in (best, *done.compared):
         print(f"{r.method:<11} {r.rms_rotation:11.4f} {r.rms_translation * 1e3:12.4f}")
     print(f"T_hand_camera ({best.method}), metres:\n{_fmt(best.T_hand_camera)}")
-    out = cio.Calibration(T_hand_camera=best.T_hand_camera, report={"handeye": {
-        "method": best.method, "stations": len(robot), "rms_rotation_deg": best.rms_rotation,
-        "rms_translation_m": best.rms_translation, "robot": str(args.robot), "camera": str(args.camera)}})
-    if best.T_world_base is not None and best.method != "direct":
-        print(f"T_world_base ({best.method}), metres:\n{_fmt(best.T_world_base)}")
-        out = cio.Calibration(T_world_base=best.T_world_base, T_hand_camera=out.T_hand_camera, report=out.report)
-    _write(args, out)
+    if done.calibration.T_world_base is not None:
+        print(f"T_world_base ({best.method}), metres:\n{_fmt(done.calibration.T_world_base)}")
+    _write(args, done.calibration)
     return 0
 
 

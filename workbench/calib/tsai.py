@@ -165,6 +165,18 @@ class TsaiCalibration:
         return float(self.reprojection_errors.max())
 
     @property
+    def object_errors(self) -> np.ndarray:
+        """(n,) object-space error (Willson's ``object_space_error_stats``): distance of every
+        world point from the line of sight through its undistorted observed image point, in
+        world units."""
+        Xd, Yd = _sensor_xy(self.sensor, self.image, self.Cx, self.Cy, self.sx)
+        k = 1.0 + self.kappa1 * (Xd ** 2 + Yd ** 2)
+        ray = np.column_stack([Xd * k, Yd * k, np.full(len(Xd), self.f)])
+        pc = self.world @ self.R.T + self.T
+        along = np.einsum("ij,ij->i", pc, ray) / np.einsum("ij,ij->i", ray, ray)
+        return np.linalg.norm(pc - along[:, None] * ray, axis=1)
+
+    @property
     def K(self) -> np.ndarray:
         """(3, 3) pinhole intrinsics in pixels."""
         return np.array([[self.f * self.sx / self.sensor.dpx, 0.0, self.Cx],

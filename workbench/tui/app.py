@@ -21,6 +21,7 @@ from pathlib import Path
 from textual.app import App
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
+from textual.message import Message
 from textual.screen import ModalScreen
 from textual.timer import Timer
 from textual.widgets import Footer, Label, OptionList, ProgressBar
@@ -31,6 +32,7 @@ from ..export import export
 from ..pipeline import Pipeline, RunResult, StageRecord
 from ..plugins import Registry, load_registry
 from ..script import Journal
+from .calibscreen import CalibScreen
 from .commands import WorkbenchCommands
 from .dialogs import ChoiceDialog, ErrorDialog, PromptDialog
 from .helpscreen import HelpScreen
@@ -44,7 +46,7 @@ DEBOUNCE = 0.3
 
 BUNDLED_SAMPLE = Path(__file__).resolve().parents[2] / "sample_parts" / "bpillar.wrl"
 
-SCREEN_ACTIONS = frozenset({"open", "run", "export", "save_script", "cancel", "help", "focus_pane"})
+SCREEN_ACTIONS = frozenset({"open", "run", "export", "save_script", "cancel", "help", "focus_pane", "calibrate"})
 """Main-screen actions, disabled while a dialog is open (their keys then reach the dialog)."""
 
 
@@ -73,6 +75,14 @@ def status_line(artifacts: dict) -> str:
     if "coverage" in artifacts:
         parts.append(f"{artifacts['coverage'].area_percent:.1f} % covered")
     return " · ".join(parts)
+
+
+class RunProgress(Message):
+    """A stage's progress report, posted from the worker thread."""
+
+    def __init__(self, token: object, stage: str, fraction: float, message: str):
+        super().__init__()
+        self.token, self.stage, self.fraction, self.message = token, stage, fraction, message
 
 
 class WorkbenchApp(App):
@@ -107,6 +117,7 @@ class WorkbenchApp(App):
         Binding("f3", "focus_pane('params')", "Go to the parameters", show=False, priority=True),
         Binding("f4", "focus_pane('view')", "Go to the 3-D view", show=False, priority=True),
         Binding("f6", "focus_pane('results')", "Go to the results", show=False, priority=True),
+        Binding("f7", "calibrate", "Calibrate the cell", show=False, priority=True),
     ]
 
     def __init__(self, part: str | None = None, *, registry: Registry | None = None,
@@ -340,14 +351,18 @@ class WorkbenchApp(App):
                         exit_on_error=False)
 
     def _sink(self, token: object, stage: str, fraction: float, message: str) -> None:
-        """Progress sink, called in the worker thread."""
-        self.call_from_thread(self._on_progress, token, stage, fraction, message)
+        """Progress sink, called in the worker thread; queues the report without waiting for
+        the screen (``post_message`` is thread-safe), so a busy screen never slows a stage."""
+        self.post_message(RunProgress(token, stage, fraction, message))
+
+    def on_run_progress(self, event: "RunProgress") -> None:
+        self._on_progress(event.token, event.stage, event.fraction, event.message)
 
     def _on_progress(self, token: object, stage: str, fraction: float, message: str) -> None:
         if fraction < 0:
             self.log_message(f"{stage}: {message}")
             return
-        if token is self._token:
+        if token is self._token and self._progress is not None:  # a report may arrive after the end
             self.query_one("#status", Label).update(f"{stage} {fraction * 100:3.0f}% {message}")
             self.query_one("#progress", ProgressBar).update(progress=100 * fraction)
 
@@ -579,6 +594,9 @@ class WorkbenchApp(App):
 
     def action_help(self) -> None:
         self.push_screen(HelpScreen())
+
+    def action_calibrate(self) -> None:
+        self.push_screen(CalibScreen())
 
     def action_focus_pane(self, pane: str) -> None:
         if pane == "params":

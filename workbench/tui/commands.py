@@ -1,5 +1,5 @@
-"""Command palette entries (ctrl+p): open, run, export, save script, sweep, cancel, help, and one
-"use" command for every implementation of every stage kind in the registry."""
+"""Command palette entries (ctrl+p): open, run, export, save script, sweep, calibrate, cancel,
+help, and one "use" command for every implementation of every stage kind in the registry."""
 
 from __future__ import annotations
 
@@ -26,6 +26,8 @@ class WorkbenchCommands(Provider):
         yield "Save script…", "Write the session journal as a TOML script (ctrl+s)", app.action_save_script
         yield "Sweep parameters…", "Plan a grid of parameter values around the current ones on Dask", \
             partial(open_sweep, app)
+        yield "Calibrate the cell…", ("Robot localization, Tsai camera calibration, hand/eye: residuals "
+                                      "and the calibration file (f7)"), app.action_calibrate
         yield "Cancel", "Cancel the running stage (escape)", app.action_cancel
         yield "Keys", "List every key binding (f1)", app.action_help
         for kind in KINDS:

@@ -22,6 +22,7 @@ def _contexts() -> list[tuple[str, list[type]]]:
     from textual.widgets import DataTable, Input, Tabs
 
     from .app import WorkbenchApp
+    from .calibscreen import CalibScreen
     from .dialogs import ChoiceDialog, ErrorDialog, PromptDialog
     from .helpscreen import HelpScreen
     from .sidebar import PipelineSidebar
@@ -38,6 +39,7 @@ def _contexts() -> list[tuple[str, list[type]]]:
         ("Path prompt", [PromptDialog]),
         ("Implementation choice", [ChoiceDialog]),
         ("Help screen", [HelpScreen]),
+        ("Calibration screen (f7)", [CalibScreen]),
     ]
 
 
