@@ -1,9 +1,11 @@
 """Hand/eye: the dissertation's direct method (eq. 5.6-5.7), AX = XB and AX = ZB (OpenCV), on
 synthetic truth and on Tabb's real dataset 1.
 
-Tabb tolerance: the README shows the stored camera poses satisfy A_i X = Z B_i to 0.031 deg /
-0.003 mm mean (0.072 deg / 0.006 mm max) and expects a re-estimate within ~0.1 deg and ~0.1 mm
-of the published X and Z; that is what is asked of every method.
+Tabb tolerance: the README expects a re-estimate within ~0.1 deg and ~0.1 mm of the published X
+and Z. Its "0.031 deg mean" residual of A_i X = Z B_i is the floor of an arccos-of-trace angle
+on matrices printed to 6 digits; with the atan2 angle the residuals are ~1e-5 deg. The published
+rotations are printed to 6 digits (1e-6 rad, 6e-5 deg), so every method is asked to land within
+2e-4 deg and 0.02 mm, far inside the README's tolerance.
 """
 
 from __future__ import annotations
@@ -39,12 +41,12 @@ def test_tabb_reproduces_published_X_and_Z(tabb, method):
     T_base_hand, T_camera_world, X, Z = tabb
     res = handeye.calibrate(T_base_hand, T_camera_world, method, T_world_base=X)
     rot, trans = handeye.pose_error(res.T_hand_camera, handeye.invert(Z))
-    assert rot < 0.1 and trans < 0.1
+    assert rot < 2e-4 and trans < 0.02
     if method in handeye.ROBOT_WORLD_METHODS:
         rot, trans = handeye.pose_error(res.T_world_base, X)
-        assert rot < 0.1 and trans < 0.1
-    # spread of the grid pose over the stations: of the size of the README's check
-    assert 0.005 < res.rotation_residuals.mean() < 0.031 and res.rotation_residuals.max() < 0.1
+        assert rot < 2e-4 and trans < 0.02
+    # spread of the grid pose over the stations: the data's rounding, not zero
+    assert 1e-6 < res.rotation_residuals.mean() < 1e-4 and res.rotation_residuals.max() < 1e-3
     assert res.translation_residuals.max() < 0.05
 
 
@@ -52,12 +54,20 @@ def test_direct_method_is_exact_on_exact_data():
     scene = handeye.synthetic_scene(6, np.random.default_rng(4))
     res = handeye.direct(scene.T_world_base, scene.T_base_hand, scene.T_camera_world)
     np.testing.assert_allclose(res.T_hand_camera, scene.T_hand_camera, atol=1e-9)
-    assert res.rms_rotation < 1e-5 and res.rms_translation < 1e-9  # arccos resolves ~1e-6 deg
+    assert res.rms_rotation < 1e-9 and res.rms_translation < 1e-9
     # one station is enough for the direct method: eq. 5.7 on station 0 by hand
     one = handeye.direct(scene.T_world_base, scene.T_base_hand[:1], scene.T_camera_world[:1])
     by_hand = (np.linalg.inv(scene.T_base_hand[0]) @ np.linalg.inv(scene.T_world_base)
                @ np.linalg.inv(scene.T_camera_world[0]))
     np.testing.assert_allclose(one.T_hand_camera, by_hand, atol=1e-9)
+
+
+def test_rotation_angle_is_exact_near_zero_and_half_turn():
+    for angle in (1e-9, 1e-6, 0.3, np.pi - 1e-6):
+        c, s = np.cos(angle), np.sin(angle)
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        assert handeye.rotation_angle(R) == pytest.approx(np.degrees(angle), rel=1e-9)
+    assert handeye.rotation_angle(np.eye(3)) == 0.0
 
 
 def test_noise_sweep():

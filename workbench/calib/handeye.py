@@ -86,9 +86,16 @@ def make_T(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def rotation_angle(R: np.ndarray) -> np.ndarray:
-    """Angle in degrees of (..., 3, 3) rotations."""
+    """Angle in degrees of (..., 3, 3) rotations.
+
+    ``atan2(sin, cos)`` from the skew part and the trace: exact to rounding near 0 and 180 deg,
+    where ``arccos`` of the trace alone loses half the digits (a rotation orthonormal only to
+    1e-6 would read as up to 0.1 deg).
+    """
+    R = np.asarray(R, dtype=np.float64)
+    w = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
     c = (np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0
-    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+    return np.degrees(np.arctan2(np.linalg.norm(w, axis=-1) / 2.0, c))
 
 
 def pose_error(T_est: np.ndarray, T_ref: np.ndarray) -> tuple[float, float]:
