@@ -26,6 +26,7 @@ def _contexts() -> list[tuple[str, list[type]]]:
     from .dialogs import ChoiceDialog, ErrorDialog, PromptDialog
     from .helpscreen import HelpScreen
     from .sidebar import PipelineSidebar
+    from .sweep import SweepScreen
     from .view3d import View3D
 
     return [
@@ -40,6 +41,7 @@ def _contexts() -> list[tuple[str, list[type]]]:
         ("Implementation choice", [ChoiceDialog]),
         ("Help screen", [HelpScreen]),
         ("Calibration screen (f7)", [CalibScreen]),
+        ("Sweep screen (palette: Sweep parameters…)", [SweepScreen]),
     ]
 
 
