@@ -6,7 +6,6 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +16,6 @@ from workbench.sensor import KP_D50
 from workbench.model import Viewpoints
 
 import workbench_plugin_template as template
-
-HERE = Path(__file__).resolve().parents[1]
 
 TRI = """# two triangles on two surfaces
 s left
@@ -58,17 +55,6 @@ def test_filter_keeps_far_viewpoints():
                        bound_by=("focus",) * k, sensor=KP_D50)
     sel = template.select_min_standoff({"viewpoints": views}, {"min_standoff": 0.8}, Progress())
     assert sel.chosen.tolist() == [1, 2]
-
-
-@pytest.fixture(scope="module")
-def installed():
-    """pip-install the package the way a third party would, and remove it afterwards."""
-    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
-    subprocess.run(pip + ["install", "--no-deps", str(HERE)], check=True)
-    try:
-        yield
-    finally:
-        subprocess.run(pip + ["uninstall", "-y", "workbench-plugin-template"], check=False)
 
 
 def _workbench(*args, cwd=None):
