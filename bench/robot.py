@@ -3,10 +3,12 @@
 1. IK solves per second on random poses: ours (all 8 branches of a pose in one vectorised call,
    FK-verified and limit-filtered) against rtb's ``Puma560.ikine_a`` (one branch per call, so a
    pose's 8 branches are 8 calls), in the same run.
-2. For every sample part: the cell-based candidates (``view_cells``), the reach evaluation time
-   for all of them (2 rolls x 8 branches each, manipulability from pinocchio), the time rtb's
-   ``ikine_a`` takes for the same 16 k poses, and what the default cell reaches: candidates,
-   cells, patches, area.
+2. For every sample part: the cell-based candidates (``view_cells``), the time to choose the
+   default cell's setups, the reach evaluation time for all candidates (every setup x 2 rolls x
+   8 branches, manipulability from pinocchio), the time rtb's ``ikine_a`` takes for the same
+   poses, and what the default cell reaches: candidates, cells, patches fully reached (every
+   cell covered by some reachable candidate), area; also for one setup (``max_setups = 1``,
+   the greedy choice's first pick) for comparison.
 3. The analogue of the dissertation's Tables 3.2 and 3.3 per part: the viewpoints a set cover
    chooses with the kinematic cost ``1 / w`` (eq. 3.14, reachable candidates only) and without it
    (unit costs, every candidate, as the dissertation's "no constraint" run), each chosen
@@ -56,6 +58,16 @@ def ik_rates(n_poses: int) -> dict:
     return {"poses": n_poses, "ours_s": ours, "rtb_s": theirs, "solved": int(sol.solved.sum())}
 
 
+def reached(reach, views, patches) -> tuple[int, int, float]:
+    """(patches fully reached, patches, reached area fraction) from the reach stage's statistics."""
+    s = reach.stats
+    missing = s["uncoverable_cells_by_patch"]
+    total = sum(p.area for p in patches.patches)
+    area = sum(p.area * (1 - len(missing.get(p.id, [])) / max(int((views.cell_patch == p.id).sum()), 1))
+               for p in patches.patches) / total
+    return s["patches_reached"], s["patches"], area
+
+
 def part_report(path: str, solver: str) -> None:
     from workbench.pipeline import Pipeline
     from workbench.plugins import BUILTIN_MODULES, load_registry
@@ -66,28 +78,30 @@ def part_report(path: str, solver: str) -> None:
     pipe.open(path)
     res = pipe.run(upto="view")
     mesh, patches, views = res.artifacts["mesh"], res.artifacts["patches"], res.artifacts["viewpoints"]
-    cell = default_cell(mesh.vertices)
+    single = evaluate(views, default_cell(mesh.vertices, views=views, max_setups=1))
+    t0 = time.perf_counter()
+    cell = default_cell(mesh.vertices, views=views)
+    t_cell = time.perf_counter() - t0
     t0 = time.perf_counter()
     reach = evaluate(views, cell)
     t_reach = time.perf_counter() - t0
-    rtb_s = rtb_reach_seconds(reach.T_base_hand)
+    n_setups = len(cell.setups)
+    T_all = np.stack([cell.T_base_hand(views.T_part_cameras()[:, None], s) for s in range(n_setups)], axis=1)
+    rtb_s = rtb_reach_seconds(T_all)
 
     s = reach.stats
-    missing = s["uncoverable_cells_by_patch"]
-    total = sum(p.area for p in patches.patches)
-    area = sum(p.area * (1 - len(missing.get(p.id, [])) / max(int((views.cell_patch == p.id).sum()), 1))
-               for p in patches.patches) / total
-    base = cell.T_world_base[:3, 3]
-    print(f"\n## {Path(path).name}: {len(views)} candidates, {s['cells']} cells, {s['patches']} patches; "
-          f"base at ({base[0]:.2f}, {base[1]:.2f}, {base[2]:.2f}) m, "
-          f"{'ceiling' if cell.T_world_base[2, 2] < 0 else 'floor'} mount")
-    print(f"reach: {t_reach:.3f} s for {2 * len(views)} poses x 8 branches "
-          f"({2 * len(views) / t_reach:,.0f} poses/s); rtb ikine_a on the same poses x 8 configs: "
-          f"{rtb_s:.1f} s ({rtb_s / t_reach:.0f} x)")
+    full, n_patches, area = reached(reach, views, patches)
+    full_1, _, area_1 = reached(single, views, patches)
+    print(f"\n## {Path(path).name}: {len(views)} candidates, {s['cells']} cells, {n_patches} patches; "
+          f"{n_setups} setups chosen in {t_cell:.3f} s (gains {cell.stats['gains']} cells + bonus)")
+    poses = 2 * n_setups * len(views)
+    print(f"reach: {t_reach:.3f} s for {poses} poses x 8 branches ({poses / t_reach:,.0f} poses/s); rtb "
+          f"ikine_a on the same poses x 8 configs: {rtb_s:.1f} s ({rtb_s / t_reach:.0f} x)")
     print(f"reached: candidates {s['reachable']}/{len(views)} ({s['reachable'] / len(views):.0%}), "
           f"cells {s['cells_reachable']}/{s['cells']} ({s['cells_reachable'] / s['cells']:.0%}), "
-          f"patches fully {s['patches_reached']}/{s['patches']}, "
-          f"area {area:.1%}; unreachable: {s['unreachable_by_reason']}")
+          f"patches fully {full}/{n_patches} ({full / n_patches:.0%}), area {area:.1%}; per setup "
+          f"{s.get('assigned_to_setup', [s['reachable']])}; unreachable: {s['unreachable_by_reason']}")
+    print(f"one setup (max_setups = 1, the greedy first pick): patches fully {full_1}/{n_patches} ({full_1 / n_patches:.0%}), area {area_1:.1%}")
 
     coverable = np.zeros(len(views.cell_patch), bool)
     for j in np.flatnonzero(reach.reachable):

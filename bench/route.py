@@ -29,6 +29,7 @@ from workbench import tsp
 from workbench.hoogeveen import hoogeveen_path
 from workbench import route as route_tlt
 from workbench.stages import route_local
+from collision import collision_table  # bench/collision.py
 
 TSPLIB = ROOT.parent / "shared" / "realdata" / "tsplib"
 OPTIMA = {"ulysses22": 7013, "att48": 10628, "eil51": 426, "berlin52": 7542, "st70": 675, "pr76": 108159,
@@ -147,36 +148,6 @@ def table_4_1(olt_max: int):
     return out
 
 
-def part_route(part: Path, cost: str, check: bool, view: str = "view_recursive"):
-    from workbench.api import Progress
-    from workbench.pipeline import Pipeline
-    from workbench.plugins import load_registry
-
-    pipe = Pipeline(load_registry())
-    pipe.choose("view", view)
-    pipe.open(part)
-    res = pipe.run(upto="select")
-    params = {p.name: p.default for p in route_local.BEST_PARAMS} | {"cost": cost, "check_clearance": check}
-    inputs = {k: res.artifacts[k] for k in ("viewpoints", "selection", "mesh")}
-    return timed(route_local.run_best, inputs, params, Progress())
-
-
-def collision_stats():
-    print("\nCollision statistics (margin 0.05 m; route_best with collision-aware costs)")
-    print(f"{'part':14s} {'views':>5s} {'pairs':>6s} {'blocked':>7s} {'tour segs':>9s} {'detoured':>8s} "
-          f"{'flagged':>7s} {'min clear':>9s} {'len eucl':>8s} {'len coll':>8s} {'t':>6s}")
-    for name in ("bpillar", "fender", "hood", "floorpan"):
-        part = ROOT / "sample_parts" / f"{name}.wrl"
-        if not part.exists():
-            continue
-        tour, t = part_route(part, "collision", True)
-        eu, _ = part_route(part, "euclidean", False)
-        s = tour.stats
-        print(f"{name:14s} {len(tour):5d} {s['pairs']:6d} {s['blocked_pairs']:7d} {len(tour) - 1:9d} "
-              f"{int(tour.blocked.sum()):8d} {int(tour.flagged.sum()):7d} {s['min_clearance']:9.3f} "
-              f"{eu.length:8.3f} {tour.length:8.3f} {t:6.2f}", flush=True)
-
-
 def floorpan_scale(olt_max: int):
     """About 510 viewpoints: the floor pan's viewpoints plus jittered copies of them."""
     from workbench.pipeline import Pipeline
@@ -231,7 +202,8 @@ def main() -> int:
     if args.only in (None, "floorpan"):
         floorpan_scale(olt_max)
     if args.only in (None, "collision"):
-        collision_stats()
+        print()
+        collision_table()
     if targets:
         print("\nTargets")
         for text, ok in targets:

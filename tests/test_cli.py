@@ -27,7 +27,7 @@ def test_plan_writes_json_and_table(part, tmp_path, capsys):
     assert len(plan["patches"]) == 2
     assert sorted(f for p in plan["patches"] for f in p["faces"]) == list(range(6))
     run = json.loads((out / "run.json").read_text())
-    assert set(run["timings"]) == {"read", "segment", "adjacency", "merge", "sensor", "view", "cell",
+    assert set(run["timings"]) == {"read", "segment", "adjacency", "merge", "sensor", "view", "robot", "cell",
                                    "reach", "select", "verify", "route"}
     assert "timings" not in plan and "seconds" not in json.dumps(plan)
     # default flow: cell candidates, reach, kinematically weighted cover (dissertation 3.1-3.2)

@@ -18,8 +18,8 @@ def part(three_surfaces):
     return three_surfaces
 
 
-ALL = ("read", "segment", "adjacency", "merge", "sensor", "view", "cell", "reach", "select", "verify",
-       "route")
+ALL = ("read", "segment", "adjacency", "merge", "sensor", "view", "robot", "cell", "reach", "select",
+       "verify", "route")
 
 
 def _calls(pipe):
@@ -30,31 +30,32 @@ def test_theta_change_reruns_merge_and_after_only(part):
     pipe = Pipeline(load_registry())
     pipe.open(part)
     r1 = pipe.run()
-    assert _calls(pipe) == (1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1)
+    assert _calls(pipe) == (1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1)
     assert r1.artifacts["surfaces"].count == 3
     # normals +z, 11.31 deg off +z, and -x: the first two merge at 45 deg; adding the
     # wall would put the average 26.57 deg off +z and the wall 63.43 deg off it.
     assert len(r1.artifacts["patches"]) == 2
     pipe.set("merge.theta_th", 5)
     r2 = pipe.run()
-    assert _calls(pipe) == (1, 1, 1, 2, 1, 2, 1, 2, 2, 2, 2)
+    # the default cell's setups are chosen for the candidates, so it follows the view stage
+    assert _calls(pipe) == (1, 1, 1, 2, 1, 2, 1, 2, 2, 2, 2, 2)
     assert {k: r.status for k, r in r2.records.items()} == {
         "read": "cached", "segment": "cached", "adjacency": "cached", "merge": "done",
-        "sensor": "cached", "view": "done", "cell": "cached", "reach": "done", "select": "done",
-        "verify": "done", "route": "done"}
+        "sensor": "cached", "view": "done", "robot": "cached", "cell": "done", "reach": "done",
+        "select": "done", "verify": "done", "route": "done"}
     assert len(r2.artifacts["patches"]) == 3  # 11.31 > 2 * 5 deg: nothing is tried
     pipe.set("merge.theta_th", 45)  # back: served from the cache
     pipe.run()
-    assert _calls(pipe) == (1, 1, 1, 2, 1, 2, 1, 2, 2, 2, 2)
+    assert _calls(pipe) == (1, 1, 1, 2, 1, 2, 1, 2, 2, 2, 2, 2)
     pipe.set("adjacency.threshold", 0.001)
     pipe.run()
-    assert _calls(pipe) == (1, 1, 2, 3, 1, 3, 1, 3, 3, 3, 3)
+    assert _calls(pipe) == (1, 1, 2, 3, 1, 3, 1, 3, 3, 3, 3, 3)
     pipe.set("sensor.l", 3.0)  # a sensor change re-plans the views, not the patches
     pipe.run()
-    assert _calls(pipe) == (1, 1, 2, 3, 2, 4, 1, 4, 4, 4, 4)
-    pipe.set("read.units", "mm")  # a new mesh: the default cell is placed anew
+    assert _calls(pipe) == (1, 1, 2, 3, 2, 4, 1, 4, 4, 4, 4, 4)
+    pipe.set("read.units", "mm")  # a new mesh: the default cell is placed anew; the arm is kept
     pipe.run()
-    assert _calls(pipe) == (2, 2, 3, 4, 2, 5, 2, 5, 5, 5, 5)
+    assert _calls(pipe) == (2, 2, 3, 4, 2, 5, 1, 5, 5, 5, 5, 5)
 
 
 def test_editing_the_file_invalidates(part):

@@ -10,10 +10,10 @@ import pytest
 
 from workbench.api import Progress
 from workbench.cell import default_cell
-from workbench.model import Cell, Reach
+from workbench.model import Cell, Reach, Setup
 from workbench.transforms import inverse, roll_matrix, rpy_matrix, transform
 from workbench.model import Viewpoints
-from workbench.robot import PUMA560_QLIM_DEG, puma560
+from workbench.robot import PUMA560_QLIM_DEG, puma560, puma560_arm
 from workbench.sensor import KP_D50
 from workbench.stages import reach as reach_stage
 from workbench.stages.reach import evaluate
@@ -23,11 +23,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def make_cell(qlim_deg=PUMA560_QLIM_DEG) -> Cell:
     """Part 0.3 m along world x of the table origin, robot base 0.5 m along -y, facing +y."""
-    return Cell(T_world_part=transform(np.eye(3), [0.3, 0.0, 0.0]),
-                T_world_base=transform(rpy_matrix(0, 0, math.pi / 2), [0.0, -0.5, 0.1]),
+    return Cell(setups=(Setup(transform(np.eye(3), [0.3, 0.0, 0.0]),
+                              transform(rpy_matrix(0, 0, math.pi / 2), [0.0, -0.5, 0.1])),),
                 T_hand_camera=transform(np.eye(3), [0.0, 0.0, 0.15]),
                 qlim=np.radians(np.array(qlim_deg, dtype=float)), qd_max=np.ones(6),
-                q_home=np.radians([0, 45, -135, 0, -90, 0]))
+                q_home=np.radians([0, 45, -135, 0, -90, 0]), arm=puma560_arm())
 
 
 def views_from_camera_poses(T_part_camera: np.ndarray, cells=None) -> Viewpoints:
@@ -43,7 +43,7 @@ def views_from_camera_poses(T_part_camera: np.ndarray, cells=None) -> Viewpoints
 def camera_poses_at(cell: Cell, q: np.ndarray) -> np.ndarray:
     """T_part_camera of the camera when the robot stands at joint angles q (k, 6)."""
     T_base_hand = puma560(qlim=cell.qlim).fk_batch(q)
-    return inverse(cell.T_base_part) @ T_base_hand @ cell.T_hand_camera
+    return inverse(cell.T_base_part()) @ T_base_hand @ cell.T_hand_camera
 
 
 Q_GOOD = np.radians([[10, 50, -140, 5, -60, 20], [-30, 30, -120, -10, -80, -40], [40, 60, -160, 20, -45, 100]])
@@ -62,7 +62,7 @@ def test_reachable_viewpoints_get_their_best_branch_and_hand_pose():
     assert np.allclose(r.manipulability, np.nanmax(r.branch_w.reshape(3, 16), axis=1))
     for i in range(3):
         # forward kinematics of the chosen joints gives the viewpoint's camera (with its roll)
-        T_cam = inverse(cell.T_base_part) @ robot.fk(r.q[i]) @ cell.T_hand_camera
+        T_cam = inverse(cell.T_base_part()) @ robot.fk(r.q[i]) @ cell.T_hand_camera
         assert np.abs(T_cam - r.T_part_camera(views, i)).max() < 1e-9
         assert robot.within_limits(r.q[i])
     # a 180 deg roll about the optical axis only turns joint 6, so w ties and roll 0 is kept
@@ -74,7 +74,8 @@ def test_the_hand_pose_is_the_named_product():
     cell = make_cell()
     views = views_from_camera_poses(camera_poses_at(cell, Q_GOOD[:1]))
     r = evaluate(views, cell)
-    want = (inverse(cell.T_world_base) @ cell.T_world_part @ views.T_part_camera(0) @ roll_matrix(math.pi)
+    setup = cell.setups[0]
+    want = (inverse(setup.T_world_base) @ setup.T_world_part @ views.T_part_camera(0) @ roll_matrix(math.pi)
             @ inverse(cell.T_hand_camera))
     assert np.abs(r.T_base_hand[0, 1] - want).max() < 1e-12
 
@@ -151,13 +152,30 @@ def hood():
     return res.artifacts["mesh"], res.artifacts["patches"], res.artifacts["viewpoints"]
 
 
-def test_default_cell_reaches_the_hood_top(hood):
+def test_default_setups_reach_most_hood_patches(hood):
     mesh, patches, views = hood
-    r = evaluate(views, default_cell(mesh.vertices))
+    single = evaluate(views, default_cell(mesh.vertices, views=views, max_setups=1))
+    cell = default_cell(mesh.vertices, views=views)
+    r = evaluate(views, cell)
+    r.validate()
     s = r.stats
-    # the top panel (patch 0, 83 % of the area) is fully coverable by reachable candidates;
-    # the rim flanges facing away from the robot are out of reach (camera >= 0.75 m off them)
-    assert 0 not in s["uncoverable_cells_by_patch"]
-    assert s["cells_reachable"] >= 0.5 * s["cells"]
-    top = np.flatnonzero(views.patch == 0)
-    assert r.reachable[top].mean() > 0.75
+    # one base reaches the top but no flange: the camera works 0.75 m or more off the surface,
+    # and the flanges stand at table height on every side; each setup adds one side
+    assert single.stats["patches_reached"] <= 2 < s["patches_reached"]
+    assert 2 * s["patches_reached"] > s["patches"] and len(cell.setups) <= 6
+    assert single.reachable.sum() < r.reachable.sum() and (r.reachable >= single.reachable).all()
+    assert 0 not in s["uncoverable_cells_by_patch"]  # the top panel, 83 % of the area
+    # each reachable candidate is in the setup where some branch has the largest |det J|
+    robot = puma560(qlim=cell.qlim)
+    for i in np.flatnonzero(r.reachable)[::40]:
+        T_cam = inverse(cell.T_base_part(int(r.setup[i]))) @ robot.fk(r.q[i]) @ cell.T_hand_camera
+        assert np.abs(T_cam - r.T_part_camera(views, i)).max() < 1e-9
+        others = [evaluate(type(views)(**{**views.__dict__, **{k: getattr(views, k)[i:i + 1] for k in
+                                          ("positions", "directions", "ups", "standoffs", "patch")},
+                                       "faces": views.faces[i:i + 1], "bound_by": views.bound_by[i:i + 1],
+                                       "cells": views.cells[i:i + 1]}),
+                           type(cell)(**{**cell.__dict__, "setups": (setup,)})).manipulability[0]
+                  for setup in cell.setups]
+        assert r.manipulability[i] == pytest.approx(max(others), rel=1e-12)
+        assert others[r.setup[i]] == pytest.approx(max(others), rel=1e-12)
+    assert sum(s["assigned_to_setup"]) == s["reachable"]

@@ -205,3 +205,14 @@ def test_oracle_rtb_ikine_a_fk_and_manipulability():
     assert total >= 7000
     w_rtb = np.array([p560.manipulability(qi) for qi in q[:300]])
     assert np.allclose(ours.manipulability(q[:300]), w_rtb, rtol=1e-9, atol=1e-14)
+
+
+def test_vectorised_manipulability_equals_pinocchios():
+    robot = puma560()
+    q = random_q(robot, 300)
+    q[:5, 4] = 0.0  # wrist singular: w = 0
+    w, w_pin = robot.manipulability_batch(q), robot.manipulability(q)
+    assert w.shape == (300,) and np.allclose(w[5:], w_pin[5:], rtol=1e-10, atol=1e-12)
+    # at the singularity |det J| is rounding; pinocchio's sqrt(det(J J^T)) takes its square root
+    assert w[:5].max() < 1e-15 and w_pin[:5].max() < 1e-8
+    assert robot.manipulability_batch(q.reshape(30, 10, 6)).shape == (30, 10)

@@ -204,15 +204,16 @@ def test_choose_branches_by_hand():
 
 def test_route_joint_with_a_reach_stub():
     pytest.importorskip("workbench.stages.reach")
+    from workbench.robot import puma560_arm
     pts = np.array([[0.0, 0, 1], [1.0, 0, 1], [2.0, 0, 1]])
     q = np.array([np.zeros(6), np.full(6, 0.2), np.full(6, 0.1)])
     branch_q = np.full((3, 2, 8, 6), np.nan)
     branch_q[:, 0, 0] = q
     branch_q[:, 1, 3] = q + 1.0
     within = ~np.isnan(branch_q[..., 0])
-    reach = SimpleNamespace(reachable=np.ones(3, bool), q=q, branch_q=branch_q, branch_within=within,
-                            branch_w=np.where(within, 0.5, np.nan), min_manipulability=1e-3)
-    cell = SimpleNamespace(qlim=None, qd_max=np.ones(6))
+    reach = SimpleNamespace(reachable=np.ones(3, bool), setup=np.zeros(3, np.int64), q=q, branch_q=branch_q,
+                            branch_within=within, branch_w=np.where(within, 0.5, np.nan), min_manipulability=1e-3)
+    cell = SimpleNamespace(arm=puma560_arm(), qlim=None, qd_max=np.ones(6))
     inp = {**inputs_for(pts), "reach": reach, "cell": cell}
     tour = route_local.run_joint(inp, params_of(route_local.BEST_PARAMS, budget=0.2), Progress())
     tour.validate()

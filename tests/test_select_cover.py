@@ -44,12 +44,14 @@ def views_with_cells(cells, cell_patch, stats=None, method="view_cells"):
     )
 
 
-def reach_of(views, cost=None, reachable=None):
-    """The two fields of a Reach artifact that select_cover reads."""
+def reach_of(views, cost=None, reachable=None, setup=None):
+    """The fields of a Reach artifact that select_cover reads."""
     k = len(views)
     cost = np.ones(k) if cost is None else np.asarray(cost, float)
     reachable = np.ones(k, bool) if reachable is None else np.asarray(reachable, bool)
-    return SimpleNamespace(reachable=reachable, cost=np.where(reachable, cost, np.inf))
+    setup = np.zeros(k, np.int64) if setup is None else np.asarray(setup, np.int64)
+    return SimpleNamespace(reachable=reachable, cost=np.where(reachable, cost, np.inf),
+                           setup=np.where(reachable, setup, -1))
 
 
 def run(views, progress=None, reach=None, **given):
@@ -87,6 +89,15 @@ def test_kinematic_weight_changes_the_choice():
     sel = run(views, reach=reach, weight="kinematic")
     assert sel.chosen.tolist() == [0, 1, 3, 4] and sel.objective == 4.0
     assert sel.stats["weight"] == "kinematic"
+
+
+def test_chosen_viewpoints_are_counted_by_setup():
+    # the same costs as above, the second patch's halves (3, 4) reachable in setup 2 only
+    views = views_with_cells(TWO_PATCHES, CELL_PATCH)
+    reach = reach_of(views, cost=[1.0, 1.0, 3.0, 1.0, 1.0, 3.0, 1.0], setup=[0, 0, 0, 2, 2, 0, 0])
+    sel = run(views, reach=reach, weight="kinematic")
+    assert sel.chosen.tolist() == [0, 1, 3, 4] and sel.stats["chosen_by_setup"] == [2, 0, 2]
+    assert "chosen_by_setup" not in run(views, reach=reach_of(views), weight="kinematic").stats
 
 
 def test_unreachable_candidates_leave_the_model():

@@ -13,8 +13,8 @@ import pytest
 
 from workbench.cell import default_cell
 from workbench.model import ProgramSettings
-from workbench.transforms import inverse
-from workbench.model import Selection
+from workbench.transforms import inverse, transform
+from workbench.model import Selection, Setup
 from workbench.robot import BRANCHES, puma560
 from workbench.stages.export_plan import reach_records
 from workbench.stages.export_val import (joint_rows, program_text, write_joints,
@@ -34,7 +34,7 @@ def parse(text: str) -> dict:
     assert head, lines[0]
     assert lines[-1] == ".END"
     out = {"name": head.group(1), "points": {}, "moves": [], "speed": None, "triggers": [],
-           "comments": [], "delays": []}
+           "comments": [], "delays": [], "messages": [], "pauses": []}
     for line in lines[1:-1]:
         if line.startswith(";"):
             out["comments"].append(line)
@@ -57,19 +57,38 @@ def parse(text: str) -> dict:
             out["triggers"].append((len(out["moves"]), int(words[1])))
         elif words[0] == "DELAY":
             out["delays"].append(float(words[1]))
+        elif words[0] == "TYPE":
+            m = re.fullmatch(r'\s+TYPE "([ -!#-~]*)"', line)
+            assert m, line
+            out["messages"].append((len(out["moves"]), m.group(1)))
+        elif words[0] == "PAUSE":
+            assert words == ["PAUSE"], line
+            out["pauses"].append(len(out["moves"]))
         else:
             assert words == ["BREAK"], line
     return out
 
 
 def check_program(text: str, views, reach, cell, order):
-    """Every point within limits, FK of every point = the viewpoint's hand pose, in order."""
+    """Every point within limits, FK of every point = the viewpoint's hand pose in its setup, in
+    order setup after setup, home and a pause before each setup of a multi-setup cell."""
     prog = parse(text)
     robot = puma560(qlim=cell.qlim)
     assert prog["name"] == cell.program.name and prog["speed"] == cell.program.speed
     assert prog["moves"][0] == "home" and prog["moves"][-1] == "home"
-    visits = [int(m[1:]) for m in prog["moves"][1:-1]]
-    assert visits == [i for i in order if reach.reachable[i]]
+    grouped = sorted(order, key=lambda i: max(int(reach.setup[i]), 0))  # stable: tour order within
+    visits = [int(m[1:]) for m in prog["moves"][1:-1] if m != "home"]
+    assert visits == [i for i in grouped if reach.reachable[i]]
+    setups = [max(int(reach.setup[i]), 0) for i in grouped]
+    changes = [n for n in range(1, len(setups)) if setups[n] != setups[n - 1]]
+    homes = [n for n, m in enumerate(prog["moves"][1:-1], 1) if m == "home"]
+    assert len(homes) == len(changes)  # home between two setups, nowhere else
+    if len(cell.setups) > 1:
+        assert prog["pauses"] == [1] + [h + 1 for h in homes]  # after reaching home each time
+        for (k, message), s in zip(prog["messages"], sorted(set(setups))):
+            assert message.startswith(f"Setup {s + 1}/{len(cell.setups)}: ") and message.endswith("PROCEED")
+    else:
+        assert prog["pauses"] == [] and prog["messages"] == []
     assert np.allclose(prog["points"]["home"], np.degrees(cell.q_home), atol=5e-4)
     for i in visits:
         comment = [c for c in prog["comments"] if f" viewpoint {i}: " in c]
@@ -81,17 +100,19 @@ def check_program(text: str, views, reach, cell, order):
         assert robot.within_limits(q)
         assert np.abs(q - reach.branch_q[i, r, b]).max() < np.radians(5e-4)  # the branch it names
         T_hand = robot.fk(q)
-        want = cell.T_base_hand(views.T_part_camera(i) @ _roll(math.pi * r))
+        want = cell.T_base_hand(views.T_part_camera(i) @ _roll(math.pi * r), int(reach.setup[i]))
         # 3-decimal degrees: <= 0.0005 deg per joint, under 1e-4 m and 1e-4 at the camera
         assert np.abs(T_hand[:3, 3] - want[:3, 3]).max() < 1e-4
         assert np.abs(T_hand[:3, :3] - want[:3, :3]).max() < 1e-4
-        T_cam = inverse(cell.T_base_part) @ T_hand @ cell.T_hand_camera
+        T_cam = inverse(cell.T_base_part(int(reach.setup[i]))) @ T_hand @ cell.T_hand_camera
         assert np.linalg.norm(T_cam[:3, 3] - views.positions[i]) < 1e-4
         assert np.dot(T_cam[:3, 2], views.directions[i]) > 1 - 1e-8
     # one trigger pulse (on, off) after each viewpoint's move, none at home
     n = cell.program.signal
-    assert prog["triggers"] == [x for k in range(2, len(visits) + 2) for x in ((k, n), (k, -n))]
-    assert prog["delays"] == [cell.program.settle_s, cell.program.pulse_s] * len(visits)
+    moved = [k for k, m in enumerate(prog["moves"], 1) if m != "home"]
+    camera = [t for t in prog["triggers"] if abs(t[1]) == n and prog["moves"][t[0] - 1] != "home"]
+    assert camera == [x for k in moved for x in ((k, n), (k, -n))]
+    assert prog["delays"][:2] == ([cell.program.settle_s, cell.program.pulse_s] if visits else [])
     return prog
 
 
@@ -165,7 +186,7 @@ def test_joint_csv_matches_the_program(plan):
     assert float(rows[1]["move_s_full_speed"]) == pytest.approx(
         float(robot.move_time(plan["cell"].q_home, q1)), abs=1e-3)
     text = write_joints(plan, {}).decode()
-    assert text.splitlines()[0].startswith("step,kind,viewpoint,patch,standoff_m,roll_deg,branch")
+    assert text.splitlines()[0].startswith("step,kind,setup,viewpoint,patch,standoff_m,roll_deg,branch")
     assert len(text.splitlines()) == 6
 
 
@@ -199,3 +220,42 @@ def test_program_for_the_hood_parses_back():
             "selection": Selection(chosen=chosen, method="cover", status=cover.status)}
     prog = check_program(program_text(arts, {}), views, reach, cell, list(chosen))
     assert len(prog["moves"]) == len(chosen) + 2
+
+
+def two_setup_plan():
+    """Setup 0 as in test_reach, setup 1 the part 2.3 m further along x with its own base and a
+    turntable signal; viewpoints 0-2 are planned in setup 0, 3-4 in setup 1 (beyond reach in 0)."""
+    one = make_cell()
+    moved = Setup(transform(np.eye(3), [2.6, 0.0, 0.0]), one.setups[0].T_world_base, name="moved",
+                  note="slide the part 2.3 m along x", signal=5)
+    cell = dataclasses.replace(one, setups=(one.setups[0], moved))
+    T0 = camera_poses_at(one, Q_GOOD)
+    T1 = inverse(cell.T_base_part(1)) @ puma560(qlim=cell.qlim).fk_batch(Q_GOOD[:2]) @ cell.T_hand_camera
+    views = views_from_camera_poses(np.concatenate([T0, T1]))
+    reach = evaluate(views, cell)
+    return {"viewpoints": views, "reach": reach, "cell": cell,
+            "selection": Selection(chosen=np.array([3, 0, 4, 1, 2]), method="test", status="all")}
+
+
+def test_two_setups_run_one_after_the_other_with_a_pause():
+    plan = two_setup_plan()
+    reach = plan["reach"]
+    assert reach.setup.tolist() == [0, 0, 0, 1, 1]
+    assert reach.stats["reachable_in_setup"] == [3, 2] and reach.stats["assigned_to_setup"] == [3, 2]
+    text = program_text(plan, {})
+    prog = check_program(text, plan["viewpoints"], reach, plan["cell"], [3, 0, 4, 1, 2])
+    assert prog["moves"] == ["home", "v0", "v1", "v2", "home", "v3", "v4", "home"]
+    assert prog["pauses"] == [1, 5]
+    assert prog["messages"] == [(1, "Setup 1/2: setup 1 of cell.toml, then type PROCEED"),
+                                (5, "Setup 2/2: slide the part 2.3 m along x, then type PROCEED")]
+    assert (5, 5) in prog["triggers"] and (5, -5) in prog["triggers"]  # the setup's signal, at home
+    assert "; setup 2/2 (moved): slide the part 2.3 m along x" in text
+    rows = joint_rows(plan)
+    assert [(r["kind"], r["setup"]) for r in rows] == [("home", ""), ("viewpoint", 0), ("viewpoint", 0),
+                                                      ("viewpoint", 0), ("home", ""), ("viewpoint", 1),
+                                                      ("viewpoint", 1), ("home", "")]
+    assert [r["viewpoint"] for r in rows if r["kind"] == "viewpoint"] == [0, 1, 2, 3, 4]
+    robot = puma560(qlim=plan["cell"].qlim, qd_max=plan["cell"].qd_max)
+    assert float(rows[4]["move_s_full_speed"]) == pytest.approx(  # the last stop of setup 0 -> home
+        float(robot.move_time(reach.q[2], plan["cell"].q_home)), abs=1e-3)
+    assert [r["setup"] for r in reach_records(plan)] == [0, 0, 0, 1, 1]

@@ -14,8 +14,8 @@ from typing import Any, Callable
 from .errors import Cancelled
 from .params import Param
 
-KINDS: tuple[str, ...] = ("read", "segment", "adjacency", "merge", "sensor", "view", "cell", "reach",
-                          "select", "verify", "route")
+KINDS: tuple[str, ...] = ("read", "segment", "adjacency", "merge", "sensor", "view", "robot", "cell",
+                          "reach", "select", "verify", "route")
 """Pipeline stage kinds, in the order they run."""
 
 PROVIDES: dict[str, str] = {
@@ -25,6 +25,7 @@ PROVIDES: dict[str, str] = {
     "merge": "patches",
     "sensor": "sensor",
     "view": "viewpoints",
+    "robot": "robot",
     "cell": "cell",
     "reach": "reach",
     "select": "selection",
@@ -40,6 +41,7 @@ DEFAULTS: dict[str, str] = {
     "merge": "fpag",
     "sensor": "thick_lens",
     "view": "view_cells",
+    "robot": "robot_puma",
     "cell": "work_cell",
     "reach": "reach",
     "select": "select_cover",
@@ -184,7 +186,9 @@ class Preset:
 
     name : str
     make : callable
-        ``make() -> object``, the model (a sensor or robot instance).
+        ``make() -> object``, the model: a :class:`workbench.sensor.Sensor` for
+        ``workbench_register_sensors``, a :class:`workbench.model.Arm` for
+        ``workbench_register_robots``.
     """
 
     name: str

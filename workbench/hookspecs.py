@@ -58,4 +58,6 @@ def workbench_register_sensors(register):
 
 @hookspec
 def workbench_register_robots(register):
-    """Register robot models: ``register(workbench.api.Preset(name, make))``."""
+    """Register robot models: ``register(workbench.api.Preset(name, make))`` with
+    ``make() -> workbench.model.Arm`` (a PUMA-type arm); the ``robot`` stage picks one by
+    ``robot.preset``."""

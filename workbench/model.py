@@ -316,6 +316,16 @@ class Viewpoints:
     def summary(self) -> str:
         return f"{len(self)} viewpoints"
 
+    def T_part_cameras(self) -> np.ndarray:
+        """(k, 4, 4) every viewpoint's :meth:`T_part_camera`, vectorised."""
+        T = np.zeros((len(self), 4, 4))
+        T[:, :3, 0] = np.cross(self.directions, self.ups)
+        T[:, :3, 1] = -self.ups
+        T[:, :3, 2] = self.directions
+        T[:, :3, 3] = self.positions
+        T[:, 3, 3] = 1.0
+        return T
+
     def T_part_camera(self, i: int) -> np.ndarray:
         """(4, 4) pose of viewpoint ``i``'s camera frame (x right, y down, z forward)."""
         z = self.directions[i]
@@ -422,8 +432,11 @@ class Coverage:
 
 
 CELL_TRANSFORMS = ("T_world_part", "T_world_base", "T_hand_camera")
-ROBOTS = ("puma560",)
+SETUP_TRANSFORMS = ("T_world_part", "T_world_base")
 PROGRAM_NAME = re.compile(r"[A-Za-z][A-Za-z0-9._]{0,14}")
+
+PUMA_TWIST = (np.pi / 2, 0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, 0.0)
+"""DH twists alpha_1..6 of a PUMA-type arm (radians), which the closed-form IK needs."""
 
 
 def _check_float_array(name: str, a, shape: tuple) -> None:
@@ -431,6 +444,76 @@ def _check_float_array(name: str, a, shape: tuple) -> None:
         raise ValueError(f"{name} must be a float array of shape {shape}")
     if not np.isfinite(a).all():
         raise ValueError(f"{name} holds NaN or infinity")
+
+
+def _check_rigid(name: str, T) -> None:
+    _check_float_array(name, T, (4, 4))
+    if rotation_error(T[:3, :3]) > 1e-9 or np.linalg.det(T[:3, :3]) < 0:
+        raise ValueError(f"{name} rotation is not orthonormal with det +1")
+    if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
+        raise ValueError(f"{name} last row is not 0 0 0 1")
+
+
+def _check_joints(name: str, qlim, qd_max, q_home) -> None:
+    _check_float_array(f"{name}.qlim", qlim, (6, 2))
+    _check_float_array(f"{name}.qd_max", qd_max, (6,))
+    _check_float_array(f"{name}.q_home", q_home, (6,))
+    if (qlim[:, 0] > qlim[:, 1]).any():
+        raise ValueError(f"{name}.qlim has min > max")
+    if (qd_max <= 0).any():
+        raise ValueError(f"{name}.qd_max must be > 0")
+    if ((q_home < qlim[:, 0]) | (q_home > qlim[:, 1])).any():
+        raise ValueError(f"{name}.q_home is outside the joint limits")
+
+
+@dataclass(frozen=True, eq=False)
+class Arm:
+    """A PUMA-type 6R arm (shoulder offset, spherical wrist) in standard DH: the robot stage's result.
+
+    Data only; :func:`workbench.robot.kinematics` builds the solver (pinocchio model, closed-form
+    IK) from it. Row ``i`` is ``T_{i-1,i} = Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``; the closed form
+    needs ``a1 = d2 = a4 = a5 = a6 = d5 = 0``, ``a2 > 0`` and the twists :data:`PUMA_TWIST`, while
+    ``d1, d3, d4, d6, a2, a3`` are free, so any arm of this family can be registered as a preset.
+    The base frame is DH frame 0, the hand frame DH frame 6.
+
+    name : str
+        Preset name (``puma560``).
+    d, a, alpha : (6,) float64
+        DH rows: offsets and lengths in metres, twists in radians.
+    qlim : (6, 2) float64
+        Joint limits, radians (min, max); a cell file may narrow or replace them.
+    qd_max : (6,) float64
+        Joint speed limits, rad/s.
+    q_home : (6,) float64
+        Home joint angles, radians: start and end of a program unless the cell file says otherwise.
+    description : str
+        One line naming the model and the sources of its numbers.
+    """
+
+    name: str
+    d: np.ndarray
+    a: np.ndarray
+    alpha: np.ndarray
+    qlim: np.ndarray
+    qd_max: np.ndarray
+    q_home: np.ndarray
+    description: str = ""
+
+    def summary(self) -> str:
+        return f"{self.name}: reach {self.a[1] + np.hypot(self.a[2], self.d[3]):.3f} m from the shoulder"
+
+    def validate(self) -> None:
+        if not self.name:
+            raise ValueError("Arm.name is empty")
+        for key in ("d", "a", "alpha"):
+            _check_float_array(f"Arm.{key}", getattr(self, key), (6,))
+        _check_joints("Arm", self.qlim, self.qd_max, self.q_home)
+        zero = np.array([self.a[0], self.d[1], self.a[3], self.a[4], self.a[5], self.d[4]])
+        if np.abs(zero).max() > 0 or np.abs(self.alpha - PUMA_TWIST).max() > 1e-12:
+            raise ValueError(f"Arm {self.name!r} is not PUMA-type: the closed-form IK needs a1 = d2 = a4 = "
+                             "a5 = a6 = d5 = 0 and twists (90, 0, -90, 90, -90, 0) deg")
+        if self.a[1] <= 0:
+            raise ValueError(f"Arm {self.name!r}: a2 must be > 0")
 
 
 @dataclass(frozen=True)
@@ -458,70 +541,112 @@ class ProgramSettings:
         return None
 
 
-@dataclass(frozen=True, eq=False)
-class Cell:
-    """A work cell (see the module docstring for the frames).
+SETUP_NOTE = re.compile(r"[ -!#-~]{0,120}")
+"""What a setup's operator note may hold: printable ASCII without double quotes, <= 120 characters
+(it becomes a VAL II string)."""
 
-    T_world_part, T_world_base, T_hand_camera : (4, 4) float64
-        Rigid transforms, metres.
-    qlim : (6, 2) float64
-        Joint limits, radians.
-    qd_max : (6,) float64
-        Joint speed limits, rad/s.
-    q_home : (6,) float64
-        Home joint angles, radians (start and end of a program).
-    robot : str
-        Robot model name (``puma560``).
-    program : ProgramSettings
-        Program name, speed and camera trigger for the VAL II writer.
-    name, source : str
-        Label, and the file it came from (``""`` for built-in defaults).
+
+@dataclass(frozen=True, eq=False)
+class Setup:
+    """One placement of the part and the robot: the robot works setup after setup, and between two
+    the operator re-fixtures the part (or moves the robot) while the program waits.
+
+    T_world_part, T_world_base : (4, 4) float64
+        The part and the robot's mounting surface on the table, metres.
+    name : str
+        Short label (``turned 90``).
+    note : str
+        What the operator does to get there (shown by the program's PAUSE); :data:`SETUP_NOTE`.
+    signal : int
+        Output pulsed when the program reaches this setup, e.g. to index a turntable (0: none).
     """
 
     T_world_part: np.ndarray
     T_world_base: np.ndarray
-    T_hand_camera: np.ndarray
-    qlim: np.ndarray
-    qd_max: np.ndarray
-    q_home: np.ndarray
-    robot: str = "puma560"
-    program: ProgramSettings = ProgramSettings()
     name: str = ""
-    source: str = ""
+    note: str = ""
+    signal: int = 0
 
     @property
     def T_base_part(self) -> np.ndarray:
         """(4, 4) the part in the robot base frame."""
         return inverse(self.T_world_base) @ self.T_world_part
 
-    def T_base_hand(self, T_part_camera: np.ndarray) -> np.ndarray:
-        """(..., 4, 4) hand poses for camera poses (..., 4, 4) in the part frame."""
-        return self.T_base_part @ T_part_camera @ inverse(self.T_hand_camera)
+    def problem(self) -> tuple[str, str] | None:
+        """(field, message) of the first invalid label, note or signal, or None."""
+        if not SETUP_NOTE.fullmatch(self.name):
+            return "name", "must be printable ASCII without double quotes, at most 120 characters"
+        if not SETUP_NOTE.fullmatch(self.note):
+            return "note", "must be printable ASCII without double quotes, at most 120 characters"
+        if not 0 <= self.signal <= 999:
+            return "signal", f"{self.signal} is not an output signal number 1 .. 999 (0: none)"
+        return None
+
+
+@dataclass(frozen=True, eq=False)
+class Cell:
+    """A work cell (see :mod:`workbench.cell` for the frames and the file format).
+
+    setups : tuple of Setup
+        At least one; a cell file with one part pose has exactly one, with empty name and note.
+    T_hand_camera : (4, 4) float64
+        The camera on the hand, metres.
+    qlim : (6, 2) float64
+        Joint limits in use, radians (the arm's unless the cell file sets them).
+    qd_max : (6,) float64
+        Joint speed limits in use, rad/s.
+    q_home : (6,) float64
+        Home joint angles, radians (start and end of a program, and between setups).
+    arm : Arm
+        The robot model (the robot stage's artifact).
+    program : ProgramSettings
+        Program name, speed and camera trigger for the VAL II writer.
+    name, source : str
+        Label, and the file it came from (``""`` for built-in defaults).
+    stats : dict
+        How default setups were chosen (cells each adds), empty for a cell file.
+    """
+
+    setups: tuple[Setup, ...]
+    T_hand_camera: np.ndarray
+    qlim: np.ndarray
+    qd_max: np.ndarray
+    q_home: np.ndarray
+    arm: Arm
+    program: ProgramSettings = ProgramSettings()
+    name: str = ""
+    source: str = ""
+    stats: dict = field(default_factory=dict)
+
+    def T_base_part(self, setup: int = 0) -> np.ndarray:
+        """(4, 4) the part in the robot base frame in setup ``setup``."""
+        return self.setups[setup].T_base_part
+
+    def T_base_hand(self, T_part_camera: np.ndarray, setup: int = 0) -> np.ndarray:
+        """(..., 4, 4) hand poses for camera poses (..., 4, 4) in the part frame, in ``setup``."""
+        return self.T_base_part(setup) @ T_part_camera @ inverse(self.T_hand_camera)
 
     def summary(self) -> str:
-        t = self.T_world_base[:3, 3]
+        t = self.setups[0].T_world_base[:3, 3]
         where = self.source or "defaults"
-        return f"{self.robot} at ({t[0]:.2f}, {t[1]:.2f}, {t[2]:.2f}) m ({where})"
+        more = f", {len(self.setups)} setups" if len(self.setups) > 1 else ""
+        return f"{self.arm.name} at ({t[0]:.2f}, {t[1]:.2f}, {t[2]:.2f}) m{more} ({where})"
 
     def validate(self) -> None:
-        for name in CELL_TRANSFORMS:
-            T = getattr(self, name)
-            _check_float_array(f"Cell.{name}", T, (4, 4))
-            if rotation_error(T[:3, :3]) > 1e-9 or np.linalg.det(T[:3, :3]) < 0:
-                raise ValueError(f"Cell.{name} rotation is not orthonormal with det +1")
-            if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
-                raise ValueError(f"Cell.{name} last row is not 0 0 0 1")
-        _check_float_array("Cell.qlim", self.qlim, (6, 2))
-        _check_float_array("Cell.qd_max", self.qd_max, (6,))
-        _check_float_array("Cell.q_home", self.q_home, (6,))
-        if (self.qlim[:, 0] > self.qlim[:, 1]).any():
-            raise ValueError("Cell.qlim has min > max")
-        if (self.qd_max <= 0).any():
-            raise ValueError("Cell.qd_max must be > 0")
-        if ((self.q_home < self.qlim[:, 0]) | (self.q_home > self.qlim[:, 1])).any():
-            raise ValueError("Cell.q_home is outside the joint limits")
-        if self.robot not in ROBOTS:
-            raise ValueError(f"Cell.robot {self.robot!r} is not one of {', '.join(ROBOTS)}")
+        if not isinstance(self.setups, tuple) or not self.setups or \
+                not all(isinstance(s, Setup) for s in self.setups):
+            raise ValueError("Cell.setups must be a non-empty tuple of Setup")
+        for i, setup in enumerate(self.setups):
+            for name in SETUP_TRANSFORMS:
+                _check_rigid(f"Cell.setups[{i}].{name}", getattr(setup, name))
+            bad = setup.problem()
+            if bad:
+                raise ValueError(f"Cell.setups[{i}].{bad[0]}: {bad[1]}")
+        _check_rigid("Cell.T_hand_camera", self.T_hand_camera)
+        _check_joints("Cell", self.qlim, self.qd_max, self.q_home)
+        if not isinstance(self.arm, Arm):
+            raise ValueError(f"Cell.arm must be an Arm, got {type(self.arm).__name__}")
+        self.arm.validate()
         bad = self.program.problem()
         if bad:
             raise ValueError(f"Cell.program.{bad[0]}: {bad[1]}")
@@ -531,10 +656,15 @@ class Cell:
 class Reach:
     """Inverse kinematics of every viewpoint in a work cell.
 
+    Each viewpoint is evaluated in every setup of the cell and keeps the setup, camera roll and
+    branch with the largest manipulability; the per-branch arrays are those of that setup.
+
     reachable : (k,) bool
-        Some roll and branch is within the joint limits with ``w >= min_manipulability``.
+        Some setup, roll and branch is within the joint limits with ``w >= min_manipulability``.
+    setup : (k,) int64
+        Chosen setup (index into ``Cell.setups``), -1 when unreachable.
     q : (k, 6) float64
-        Joint angles of the chosen roll and branch, radians; NaN rows when unreachable.
+        Joint angles of the chosen setup, roll and branch, radians; NaN rows when unreachable.
     branch : (k,) int64
         Chosen branch (index into :data:`workbench.robot.BRANCHES`), -1 when unreachable.
     roll : (k,) float64
@@ -544,7 +674,9 @@ class Reach:
     cost : (k,) float64
         ``1 / w`` for reachable viewpoints, ``inf`` otherwise (eq. 3.14).
     T_base_hand : (k, 2, 4, 4) float64
-        Hand pose in the base frame for each roll of :data:`ROLLS`.
+        Hand pose in the base frame for each roll of :data:`ROLLS`, in the chosen setup (for an
+        unreachable viewpoint the setup with the largest ``|det J|``, setup 0 if none is within
+        limits); so are ``branch_q``, ``branch_within`` and ``branch_w``.
     branch_q : (k, 2, 8, 6) float64
         Every solved branch per roll (NaN where the branch does not exist).
     branch_within : (k, 2, 8) bool
@@ -557,6 +689,7 @@ class Reach:
     """
 
     reachable: np.ndarray
+    setup: np.ndarray
     q: np.ndarray
     branch: np.ndarray
     roll: np.ndarray
@@ -583,6 +716,7 @@ class Reach:
     def validate(self) -> None:
         k = len(self.reachable)
         _check_array("Reach.reachable", self.reachable, "b", (None,))
+        _check_array("Reach.setup", self.setup, "iu", (k,))
         _check_array("Reach.q", self.q, "f", (k, 6))
         _check_array("Reach.branch", self.branch, "iu", (k,))
         _check_array("Reach.roll", self.roll, "f", (k,))
@@ -597,6 +731,8 @@ class Reach:
         r = self.reachable
         if not np.isfinite(self.q[r]).all() or np.isfinite(self.q[~r]).any():
             raise ValueError("Reach.q must be finite exactly for the reachable viewpoints")
+        if (self.setup[r] < 0).any() or (self.setup[~r] != -1).any():
+            raise ValueError("Reach.setup must be >= 0 when reachable, -1 otherwise")
         if ((self.branch[r] < 0) | (self.branch[r] > 7)).any() or (self.branch[~r] != -1).any():
             raise ValueError("Reach.branch must be 0..7 when reachable, -1 otherwise")
         if not np.allclose(self.cost[r] * self.manipulability[r], 1.0) or np.isfinite(self.cost[~r]).any():
@@ -634,6 +770,10 @@ class Tour:
         Joint-space travel time in seconds where a robot model was used, else NaN.
     q : (k, 6) float64 or (0, 6)
         Joint angles at every visit (IK branch re-chosen along the order), when known.
+    setups : (k,) int64 or (0,)
+        Setup of every visit, non-decreasing: the route works setup after setup, and the segment
+        from the last visit of one setup to the first of the next is no travel (length 0, no
+        detour: the robot goes home while the part is re-fixtured). Empty: one setup.
     cost : str
         ``euclidean``, ``collision`` or ``joint``.
     """
@@ -650,6 +790,7 @@ class Tour:
     waypoints: tuple[np.ndarray, ...] = ()
     joint_time: float = float("nan")
     q: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    setups: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     cost: str = "euclidean"
     stats: dict = field(default_factory=dict)
 
@@ -659,6 +800,7 @@ class Tour:
     def summary(self) -> str:
         extra = f", {int(self.blocked.sum())} detours" if self.blocked.any() else ""
         extra += f", {int(self.flagged.sum())} FLAGGED" if self.flagged.any() else ""
+        extra += f", {len(np.unique(self.setups))} setups" if len(np.unique(self.setups)) > 1 else ""
         return f"{len(self.order)} viewpoints, {self.length:.3f} m ({self.method}){extra}"
 
     def validate(self) -> None:
@@ -673,6 +815,11 @@ class Tour:
             raise ValueError("Tour.order must list distinct viewpoint ids")
         if len(self.q) not in (0, k):
             raise ValueError("Tour.q needs one joint vector per visit or none")
+        if not isinstance(self.setups, np.ndarray) or self.setups.dtype.kind not in "iu" or \
+                len(self.setups) not in (0, k):
+            raise ValueError("Tour.setups needs one setup id per visit or none")
+        if len(self.setups) and ((np.diff(self.setups) < 0).any() or self.setups.min() < 0):
+            raise ValueError("Tour.setups must be non-negative and non-decreasing (setup after setup)")
         if len(self.waypoints) != max(k - 1, 0):
             raise ValueError("Tour.waypoints needs one entry per segment")
         if not np.isfinite(self.length) or self.length < 0:
@@ -691,6 +838,7 @@ ARTIFACT_TYPES: dict[str, type] = {
     "viewpoints": Viewpoints,
     "selection": Selection,
     "coverage": Coverage,
+    "robot": Arm,
     "cell": Cell,
     "reach": Reach,
     "tour": Tour,

@@ -181,6 +181,7 @@ class Pipeline:
             "part": _hash(["part", self.part.digest]),
             "readers": _hash(sorted((r.name, r.plugin, r.suffixes) for r in self.registry.readers.values())),
             "sensors": _hash(sorted((s.name, s.plugin) for s in self.registry.sensors.values())),
+            "robots": _hash(sorted((s.name, s.plugin) for s in self.registry.robots.values())),
         }
         out = {}
         for kind in self.active_kinds(upto):
@@ -204,7 +205,8 @@ class Pipeline:
         progress = progress or Progress()
         fps = self.fingerprints(upto)
         artifacts: dict[str, Any] = {"part": self.part, "readers": dict(self.registry.readers),
-                                     "sensors": dict(self.registry.sensors)}
+                                     "sensors": dict(self.registry.sensors),
+                                     "robots": dict(self.registry.robots)}
         self.records = {k: StageRecord(k, self.choices[k], fingerprint=fps[k]) for k in fps}
         warnings: list[str] = []  # each stage's own, replayed from the cache when reused
         for kind, fp in fps.items():

@@ -103,7 +103,7 @@ def generate() -> str:
     rows = ["| kind | provides | default implementation |", "| --- | --- | --- |"]
     rows += [f"| `{k}` | `{api.PROVIDES[k]}` | `{api.DEFAULTS.get(k, '')}` |" for k in api.KINDS]
     kinds = ("Stages run in this order; a stage names the artifacts it reads in `requires` "
-             "(any earlier artifact, plus the context artifacts `part`, `readers` and `sensors`) "
+             "(any earlier artifact, plus the context artifacts `part`, `readers`, `sensors` and `robots`) "
              "and returns the artifact of its kind.\n\n" + "\n".join(rows))
     out.append(_section("Stage kinds", kinds))
 

@@ -42,6 +42,7 @@ BUILTIN_MODULES: tuple[str, ...] = (
     "workbench.stages.sensor_model",
     "workbench.stages.view_recursive",
     "workbench.stages.view_cells",
+    "workbench.stages.robot_puma",
     "workbench.stages.cell_model",
     "workbench.stages.reach",
     "workbench.stages.select_all",

@@ -52,6 +52,13 @@ entry within ``1e-9`` of the target, else it counts as not solved. Joint limits:
 moved by a multiple of 2 pi into the limits when it can be; for joint 6 (range 532 deg) the
 representative nearest ``q_ref[5]`` is taken.
 
+Arms
+----
+The numbers live in an :class:`~workbench.model.Arm` artifact (data only), which the robot stage
+(:mod:`workbench.stages.robot_puma`) takes from a registered preset; :func:`kinematics` builds
+this module's :class:`Robot` from it and :func:`robot_of` from a cell (the cell's limits and
+speeds). :func:`puma560_arm` is the PUMA 560 preset, :func:`puma560` its solver.
+
 Speeds
 ------
 Joint speed limits are **assumptions**: no source at hand gives the PUMA 560's joint speeds.
@@ -69,6 +76,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
+from .model import PUMA_TWIST, Arm
 
 INCH = 0.0254
 PUMA560_D1 = 26.45 * INCH
@@ -88,6 +96,9 @@ PUMA560_QLIM_DEG = ((-160.0, 160.0), (-45.0, 225.0), (-225.0, 45.0),
 PUMA560_GEAR = (-62.6111, 107.815, -53.7063, 76.0364, 71.923, 76.686)
 """Gear ratios G of Corke's model (realdata JSON ``dynamics_per_link``)."""
 
+PUMA560_HOME_DEG = (0.0, 45.0, -135.0, 0.0, -90.0, 0.0)
+"""Default home: upper arm raised 45 deg, forearm level over the table, camera looking down."""
+
 ASSUMED_MOTOR_SPEED = 150.0
 """rad/s at the motor; an assumption, see the module docstring."""
 
@@ -99,8 +110,6 @@ BRANCHES = tuple("rl"[b & 1] + "ud"[(b >> 1) & 1] + "nf"[(b >> 2) & 1] for b in 
 
 POSITION_TOL = 1e-9
 ROTATION_TOL = 1e-9
-
-_TWIST = (math.pi / 2, 0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, 0.0)
 
 
 def dh_matrix(q: np.ndarray, d: float, a: float, alpha: float) -> np.ndarray:
@@ -197,7 +206,7 @@ class Robot:
         self.qd_max = np.asarray(qd_max, dtype=np.float64).reshape(6)
         self.name = name
         zero = np.array([self.a[0], self.d[1], self.a[3], self.a[4], self.a[5], self.d[4]])
-        if np.abs(zero).max() > 0 or np.abs(self.alpha - _TWIST).max() > 1e-12:
+        if np.abs(zero).max() > 0 or np.abs(self.alpha - PUMA_TWIST).max() > 1e-12:
             raise ValueError("the closed-form IK needs the PUMA structure: a1 = d2 = a4 = a5 = a6 = "
                              "d5 = 0 and twists (90, 0, -90, 90, -90, 0) deg")
         if self.a[1] <= 0:
@@ -249,6 +258,27 @@ class Robot:
             J = self.jacobian(flat[i])
             w[i] = math.sqrt(max(np.linalg.det(J @ J.T), 0.0))
         return w.reshape(q.shape[:-1])
+
+    def manipulability_batch(self, q) -> np.ndarray:
+        """``|det J|`` for joint angles (..., 6), vectorised in numpy (NaN rows give NaN).
+
+        The geometric Jacobian from the DH frames, column ``i`` = ``(z_{i-1} x (p_6 - p_{i-1}),
+        z_{i-1})``; equal to :meth:`manipulability` to rounding (tested), for screening many
+        poses at once (default cells' setups).
+        """
+        q = np.asarray(q, dtype=np.float64)
+        flat = q.reshape(-1, 6)
+        T = np.broadcast_to(np.eye(4), (len(flat), 4, 4))
+        z, p = [], []
+        for i in range(6):
+            z.append(T[:, :3, 2])
+            p.append(T[:, :3, 3])
+            T = T @ dh_matrix(flat[:, i], self.d[i], self.a[i], self.alpha[i])
+        J = np.empty((len(flat), 6, 6))
+        for i in range(6):
+            J[:, :3, i] = np.cross(z[i], T[:, :3, 3] - p[i])
+            J[:, 3:, i] = z[i]
+        return np.abs(np.linalg.det(J)).reshape(q.shape[:-1])
 
     # -- limits, time --------------------------------------------------------
     def within_limits(self, q, tol: float = 1e-12) -> np.ndarray:
@@ -305,8 +335,10 @@ class Robot:
                 for b in (arm | elbow << 1, arm | elbow << 1 | 4):
                     q[:, b, 0], q[:, b, 1], q[:, b, 2] = q1, q2, q3
 
-        # R_0^6 at q4 = q5 = q6 = 0 is R_0^3, since R_3^6(0) = I for these twists
-        R03 = self.fk_batch(np.concatenate([q[..., :3], np.zeros((n, 8, 3))], axis=-1))[..., :3, :3]
+        # the rotation of T_0^3 = A1 A2 A3 (R_3^6 at q4 = q5 = q6 = 0 is I for these twists)
+        R03 = (dh_matrix(q[..., 0], self.d[0], self.a[0], self.alpha[0])
+               @ dh_matrix(q[..., 1], self.d[1], self.a[1], self.alpha[1])
+               @ dh_matrix(q[..., 2], self.d[2], self.a[2], self.alpha[2]))[..., :3, :3]
         M = np.einsum("nbji,njk->nbik", R03, R)  # R_3^6 = R03^T R, shape (n, 8, 3, 3)
         s5_abs = np.hypot(M[..., 0, 2], M[..., 1, 2])
         singular_b = s5_abs < singular_tol
@@ -374,19 +406,32 @@ class Robot:
         return sol.q[0, ok], ok
 
 
+def puma560_arm(d1: float = PUMA560_D1) -> Arm:
+    """The PUMA 560 preset: Corke's DH rows, limits and gears, assumed speeds, our home pose."""
+    d = list(PUMA560_DH["d"])
+    d[0] = d1
+    return Arm(name="puma560", d=np.array(d), a=np.array(PUMA560_DH["a"]),
+               alpha=np.array(PUMA560_DH["alpha"]), qlim=np.radians(np.array(PUMA560_QLIM_DEG)),
+               qd_max=np.array(PUMA560_QD_MAX), q_home=np.radians(np.array(PUMA560_HOME_DEG)),
+               description="Unimation PUMA 560, Corke's standard DH model (d1 = 0.6718 m, "
+                           "mounting surface); joint speeds assumed")
+
+
+def kinematics(arm: Arm, qlim=None, qd_max=None) -> Robot:
+    """The solver for ``arm``, with optional limits (6, 2) rad and speeds (6,) rad/s instead of its own."""
+    return Robot(arm.d, arm.a, arm.alpha, arm.qlim if qlim is None else qlim,
+                 arm.qd_max if qd_max is None else qd_max, name=arm.name)
+
+
 def puma560(qlim=None, qd_max=None, d1: float = PUMA560_D1) -> Robot:
     """Corke's PUMA 560 (``d1 = 0`` gives the MATLAB model), with optional limits / speeds.
 
     qlim : (6, 2) radians, default :data:`PUMA560_QLIM_DEG`; qd_max : (6,) rad/s, default
     :data:`PUMA560_QD_MAX`.
     """
-    d = list(PUMA560_DH["d"])
-    d[0] = d1
-    qlim = np.radians(PUMA560_QLIM_DEG) if qlim is None else qlim
-    qd_max = PUMA560_QD_MAX if qd_max is None else qd_max
-    return Robot(d, PUMA560_DH["a"], PUMA560_DH["alpha"], qlim, qd_max)
+    return kinematics(puma560_arm(d1), qlim, qd_max)
 
 
 def robot_of(cell) -> Robot:
-    """The cell's robot model with the cell's joint limits and speeds."""
-    return puma560(qlim=cell.qlim, qd_max=cell.qd_max)
+    """The cell's arm with the cell's joint limits and speeds."""
+    return kinematics(cell.arm, cell.qlim, cell.qd_max)

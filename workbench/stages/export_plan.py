@@ -31,6 +31,10 @@ def _num(x: float):
     return None if x is None or not math.isfinite(x) else _r(x)
 
 
+def _matrix(T) -> list[list[float]]:
+    return [[_r(v) for v in row] for row in T]
+
+
 VOLATILE = frozenset({"seconds", "viewpoints_per_second", "rays_per_second"})
 """Stats keys that depend on the machine's speed: kept out of plan.json."""
 
@@ -127,9 +131,11 @@ def plan_dict(artifacts: dict, context: dict) -> dict:
         out["reach"] = reach_records(artifacts)
     cell = artifacts.get("cell")
     if cell is not None:
-        out["cell"] = {"source": cell.source, "robot": cell.robot,
-                       **{k: [[_r(v) for v in row] for row in getattr(cell, k)]
-                          for k in ("T_world_part", "T_world_base", "T_hand_camera")}}
+        out["cell"] = {"source": cell.source, "robot": cell.arm.name,
+                       "T_hand_camera": _matrix(cell.T_hand_camera),
+                       "setups": [{"name": s.name, "note": s.note, "signal": s.signal,
+                                   "T_world_part": _matrix(s.T_world_part),
+                                   "T_world_base": _matrix(s.T_world_base)} for s in cell.setups]}
     tour = artifacts.get("tour")
     if tour is not None:
         out["tour"] = {
@@ -142,6 +148,7 @@ def plan_dict(artifacts: dict, context: dict) -> dict:
             "detours": int(tour.blocked.sum()),
             "flagged": [int(i) for i in tour.flagged.nonzero()[0]],
             "joint_time": _num(tour.joint_time),
+            "setups": [int(v) for v in tour.setups] if len(tour.setups) else [0] * len(tour.order),
         }
     coverage = artifacts.get("coverage")
     if coverage is not None:
@@ -178,7 +185,7 @@ def run_dict(artifacts: dict, context: dict) -> dict:
 
 
 def reach_records(artifacts: dict) -> list[dict]:
-    """plan.json ``reach``: per viewpoint reachable, q (degrees), branch, roll, manipulability, cost."""
+    """plan.json ``reach``: per viewpoint reachable, setup, q (degrees), branch, roll, manipulability, cost."""
     reach = artifacts["reach"]
     out = []
     for i in range(len(reach)):
@@ -186,6 +193,7 @@ def reach_records(artifacts: dict) -> list[dict]:
         out.append({
             "viewpoint": i,
             "reachable": ok,
+            "setup": int(reach.setup[i]) if ok else None,
             "q": [round(math.degrees(float(v)), 3) + 0.0 for v in reach.q[i]] if ok else None,
             "branch": BRANCHES[reach.branch[i]] if ok else None,
             "roll": round(math.degrees(reach.roll[i])) if ok else None,

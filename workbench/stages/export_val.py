@@ -23,6 +23,21 @@ branches to save joint travel (``route_joint``), else the reach stage's best-man
         MOVE #home
     .END
 
+With several setups in the cell (:mod:`workbench.cell`) the visits go setup after setup; before
+each setup the arm goes home and the program tells the operator what to change and waits::
+
+    ; setup 2/4 (turned 90 deg, far): part turned to 90 deg, file origin at (...) m
+        MOVE #home                                  (the first setup starts at home already)
+        BREAK
+        SIGNAL 5                                    only if the setup has a signal (e.g. a
+        DELAY 0.10                                  turntable's index input)
+        SIGNAL -5
+        TYPE "Setup 2/4: part turned to 90 deg, ..., then type PROCEED"
+        PAUSE                                       resumes on PROCEED at the terminal
+
+A one-setup cell's program has none of these lines. ``joints.csv`` puts a home row between
+setups and a ``setup`` column (index into the cell's setups) on every viewpoint row.
+
 Joint angles are degrees, J1..J6 of Corke's DH model, 3 decimals (0.001 deg moves the camera by
 at most ~2e-5 m). Program name, speed, trigger signal and delays come from the cell's
 ``[program]`` table. A chosen viewpoint that is not reachable cannot be programmed: it is left
@@ -45,18 +60,28 @@ from ..robot import BRANCHES, robot_of
 
 
 def visit_order(artifacts: dict) -> list[int]:
-    """Viewpoint ids in visiting order: ``tour.order`` if a tour exists, else the selection."""
+    """Viewpoint ids in visiting order: ``tour.order`` if a tour exists, else the selection,
+    stably grouped setup after setup (by the reach stage's setup of each viewpoint)."""
+    return [v for v, _, _ in _ordered(artifacts)]
+
+
+def _ordered(artifacts: dict) -> list[tuple[int, int, int]]:
+    """(viewpoint, setup, position in the tour or selection) of every visit, setup after setup."""
     tour = artifacts.get("tour")
     if tour is not None and getattr(tour, "order", None) is not None:
-        return [int(i) for i in tour.order]
-    return [int(i) for i in artifacts["selection"].chosen]
+        order = [int(i) for i in tour.order]
+    else:
+        order = [int(i) for i in artifacts["selection"].chosen]
+    setup = artifacts["reach"].setup
+    return sorted(((v, max(int(setup[v]), 0), n) for n, v in enumerate(order)), key=lambda x: x[1])
 
 
 @dataclass(frozen=True)
 class Visit:
-    """One programmed stop: viewpoint, joint angles (6,) rad, camera roll, branch, manipulability."""
+    """One programmed stop: viewpoint, setup, joint angles (6,) rad, camera roll, branch, manipulability."""
 
     viewpoint: int
+    setup: int
     q: np.ndarray
     roll: float
     branch: int
@@ -71,16 +96,16 @@ def visits(artifacts: dict) -> tuple[list[Visit], list[int]]:
     from the reach stage's choice.
     """
     reach = artifacts["reach"]
-    order = visit_order(artifacts)
+    ordered = _ordered(artifacts)
     tour_q = getattr(artifacts.get("tour"), "q", None)
-    use_tour = tour_q is not None and len(tour_q) == len(order) and len(order) > 0
+    use_tour = tour_q is not None and len(tour_q) == len(ordered) and len(ordered) > 0
     stops, skipped = [], []
-    for n, i in enumerate(order):
+    for i, s, n in ordered:
         if not reach.reachable[i]:
             skipped.append(i)
             continue
         if not use_tour:
-            stops.append(Visit(i, reach.q[i], float(reach.roll[i]), int(reach.branch[i]),
+            stops.append(Visit(i, s, reach.q[i], float(reach.roll[i]), int(reach.branch[i]),
                                float(reach.manipulability[i])))
             continue
         diff = np.abs(reach.branch_q[i] - tour_q[n]).max(axis=-1)  # (2, 8), NaN where none
@@ -88,7 +113,7 @@ def visits(artifacts: dict) -> tuple[list[Visit], list[int]]:
         if not len(match):
             raise ValueError(f"tour.q[{n}] is not one of the IK branches of viewpoint {i}")
         r, b = match[0]
-        stops.append(Visit(i, np.asarray(tour_q[n], np.float64), float(np.pi * r), int(b),
+        stops.append(Visit(i, s, np.asarray(tour_q[n], np.float64), float(np.pi * r), int(b),
                            float(reach.branch_w[i, r, b])))
     return stops, skipped
 
@@ -101,29 +126,49 @@ def _point(values: list[float]) -> str:
     return "#PPOINT(" + ", ".join(f"{v:.3f}" for v in values) + ")"
 
 
+def _setup_lines(cell, s: int, count: int, first: bool) -> list[str]:
+    """Home (the program starts there), the operator's instruction and PAUSE before setup ``s``."""
+    setup, prog = cell.setups[s], cell.program
+    what = setup.note or setup.name or f"setup {s + 1} of cell.toml"
+    lines = [f"; setup {s + 1}/{count}" + (f" ({setup.name})" if setup.name else "") + f": {what}"]
+    lines += ["    BREAK"] if first else ["    MOVE #home", "    BREAK"]
+    if setup.signal:
+        lines += [f"    SIGNAL {setup.signal}", f"    DELAY {prog.pulse_s:.2f}", f"    SIGNAL -{setup.signal}"]
+    return lines + [f'    TYPE "Setup {s + 1}/{count}: {what}, then type PROCEED"', "    PAUSE"]
+
+
 def program_text(artifacts: dict, context: dict) -> str:
     """The VAL II program as text (see the module docstring)."""
     views, reach, cell = artifacts["viewpoints"], artifacts["reach"], artifacts["cell"]
     prog = cell.program
-    order = visit_order(artifacts)
+    ordered = _ordered(artifacts)
     stops, skipped = visits(artifacts)
     by_id = {v.viewpoint: v for v in stops}
-    base = cell.T_world_base[:3, 3]
+    base = cell.setups[0].T_world_base[:3, 3]
+    used = sorted({s for _, s, _ in ordered})
+    paused = len(cell.setups) > 1
     lines = [
         f".PROGRAM {prog.name}()",
         f"; Inspection Workbench {__version__}: {context.get('part_path', '') or 'part'}",
         f"; {len(stops)} viewpoints in {'tour' if artifacts.get('tour') is not None else 'selection'} "
         f"order; {len(skipped)} chosen viewpoints not reachable, left out",
-        f"; robot {cell.robot}, base at ({base[0]:.4f}, {base[1]:.4f}, {base[2]:.4f}) m on the table"
+        f"; robot {cell.arm.name}, base at ({base[0]:.4f}, {base[1]:.4f}, {base[2]:.4f}) m on the table"
         + (f", cell {cell.source}" if cell.source else ", default cell"),
         "; precision points: joint angles J1..J6 in degrees (Corke's standard DH model)",
         f"; camera trigger: output {prog.signal}, {prog.pulse_s:.2f} s pulse after {prog.settle_s:.2f} s settle",
-        f"    SET #home = {_point(_deg(cell.q_home))}",
     ]
+    if paused:
+        lines.append(f"; {len(used)} of the cell's {len(cell.setups)} setups used; before each the arm goes "
+                     "home and the program PAUSEs: make the change, then type PROCEED")
+    lines.append(f"    SET #home = {_point(_deg(cell.q_home))}")
     lines += [f"    SET #v{v.viewpoint} = {_point(_deg(v.q))}" for v in stops]
     lines += [f"    SPEED {prog.speed:g} ALWAYS", "    MOVE #home"]
-    for n, i in enumerate(order, 1):
-        head = f"; {n}/{len(order)} viewpoint {i}: patch {int(views.patch[i])}, standoff {views.standoffs[i]:.3f} m"
+    current = None
+    for n, (i, s, _) in enumerate(ordered, 1):
+        if paused and s != current:
+            lines += _setup_lines(cell, s, len(cell.setups), first=current is None)
+            current = s
+        head = f"; {n}/{len(ordered)} viewpoint {i}: patch {int(views.patch[i])}, standoff {views.standoffs[i]:.3f} m"
         if i not in by_id:
             lines.append(f"{head}; NOT REACHABLE ({reach.reasons[i]}), left out")
             continue
@@ -146,16 +191,24 @@ def write_program(artifacts: dict, context: dict) -> bytes:
 
 
 def joint_rows(artifacts: dict) -> list[dict]:
-    """Home, every reachable viewpoint in order, home: joint angles and move times at full speed."""
+    """Home, every reachable viewpoint in order with home between setups, home: joint angles and
+    move times at full speed (from the previous row)."""
     views, cell = artifacts["viewpoints"], artifacts["cell"]
     robot = robot_of(cell)
-    rows, prev = [], cell.q_home
-    stops = [None, *visits(artifacts)[0], None]
+    stops = visits(artifacts)[0]
+    seq: list[Visit | None] = [None]
     for n, v in enumerate(stops):
+        if n and v.setup != stops[n - 1].setup:
+            seq.append(None)
+        seq.append(v)
+    seq.append(None)
+    rows, prev = [], cell.q_home
+    for n, v in enumerate(seq):
         q = cell.q_home if v is None else v.q
         rows.append({
             "step": n,
             "kind": "home" if v is None else "viewpoint",
+            "setup": "" if v is None else v.setup,
             "viewpoint": "" if v is None else v.viewpoint,
             "patch": "" if v is None else int(views.patch[v.viewpoint]),
             "standoff_m": "" if v is None else f"{views.standoffs[v.viewpoint]:.6f}",

@@ -1,23 +1,26 @@
 """Reachability and kinematic cost of every candidate viewpoint (seed 3.2.4-3.2.6, eq. 3.14).
 
-For viewpoint ``i`` and camera roll ``r`` in {0, 180 deg} about the optical axis (the image turns
-upside down, what it covers does not change), the hand pose is
+For viewpoint ``i``, setup ``s`` of the cell and camera roll ``r`` in {0, 180 deg} about the
+optical axis (the image turns upside down, what it covers does not change), the hand pose is
 
-    T_base_hand = inv(T_world_base) T_world_part T_part_camera(i) Rz(r) inv(T_hand_camera).
+    T_base_hand = inv(T_world_base(s)) T_world_part(s) T_part_camera(i) Rz(r) inv(T_hand_camera).
 
-All ``2 k`` poses go through one vectorised call of :meth:`workbench.robot.Robot.ik` (eight
+All ``2 S k`` poses go through one vectorised call of :meth:`workbench.robot.Robot.ik` (eight
 closed-form branches each, verified by forward kinematics, filtered by the cell's joint limits;
 ``q_ref`` is the cell's home pose, which fixes joint 4 at a wrist singularity and the
-representative of joint 6). Every branch within limits gets Yoshikawa's manipulability
-``w = sqrt(det(J J^T))`` from pinocchio's Jacobian; the viewpoint keeps the roll and branch with
-the largest ``w``, and its cost is ``1 / w`` (eq. 3.14). A viewpoint whose best ``w`` is below
+representative of joint 6). The setup is the one with the largest ``|det J|`` of any branch (vectorised,
+:meth:`~workbench.robot.Robot.manipulability_batch`; ties: the first setup); in it every branch
+within limits gets Yoshikawa's manipulability ``w = sqrt(det(J J^T))`` from pinocchio's
+Jacobian, and the viewpoint keeps the roll and branch with the largest ``w``, and its cost is ``1 / w`` (eq. 3.14). So a
+set cover over the candidates picks, for each, its best setup: the same optimum as a cover over
+every reachable (setup, candidate) pair, whose copies of a candidate cover the same cells. A viewpoint whose best ``w`` is below
 ``min_manipulability`` (default 1e-3, i.e. the dissertation's display cost 1000 for "no IK") is
 not reachable: near a singularity the arm cannot follow small corrections.
 
-The Reach artifact keeps every branch (``branch_q``, ``branch_within``, ``branch_w``) so that a
-route stage may pick another branch to save joint travel, and per unreachable viewpoint the
-reason: the first of ``beyond reach``, ``inside shoulder offset``, ``joint limits`` or
-``singular`` that holds for both rolls.
+The Reach artifact keeps every branch of the chosen setup (``branch_q``, ``branch_within``,
+``branch_w``) so that a route stage may pick another branch to save joint travel, and per
+unreachable viewpoint the reason: the first of ``beyond reach``, ``inside shoulder offset``,
+``joint limits`` or ``singular`` that holds for both rolls in every setup.
 """
 
 from __future__ import annotations
@@ -45,49 +48,42 @@ PARAMS = (
 )
 
 
-
-
-
-def camera_poses(views: Viewpoints) -> np.ndarray:
-    """(k, 4, 4) T_part_camera of every viewpoint (x right, y down, z forward), vectorised."""
-    T = np.zeros((len(views), 4, 4))
-    T[:, :3, 0] = np.cross(views.directions, views.ups)
-    T[:, :3, 1] = -views.ups
-    T[:, :3, 2] = views.directions
-    T[:, :3, 3] = views.positions
-    T[:, 3, 3] = 1.0
-    return T
-
-
 def evaluate(views: Viewpoints, cell: Cell, min_manipulability: float = 1e-3, rolls=ROLLS,
              progress=None) -> Reach:
     """The :class:`Reach` of every viewpoint; see the module docstring."""
     t0 = time.perf_counter()
     robot = robot_of(cell)
-    k = len(views)
-    T_part_camera = camera_poses(views)[:, None] @ np.stack([roll_matrix(r) for r in ROLLS])
-    T_base_hand = cell.T_base_hand(T_part_camera)  # (k, 2, 4, 4)
+    k, S = len(views), len(cell.setups)
+    T_part_camera = views.T_part_cameras()[:, None] @ np.stack([roll_matrix(r) for r in ROLLS])  # (k, 2, 4, 4)
+    T_base_hand = np.stack([cell.T_base_hand(T_part_camera, s) for s in range(S)], axis=1)  # (k, S, 2, 4, 4)
     active = np.array([r in rolls for r in ROLLS])
     sol = robot.ik(T_base_hand.reshape(-1, 4, 4), q_ref=cell.q_home)
-    q_all = sol.q.reshape(k, 2, 8, 6)
-    within = sol.within.reshape(k, 2, 8) & active[None, :, None]
+    q_all = sol.q.reshape(k, S, 2, 8, 6)
+    within = sol.within.reshape(k, S, 2, 8) & active[None, None, :, None]
+    # the setup from the vectorised |det J|, then pinocchio's w for that setup's branches
+    w_all = np.zeros((k, S, 2, 8))
+    w_all[within] = robot.manipulability_batch(q_all[within])
+    rows = np.arange(k)
+    setup_i = w_all.reshape(k, S, 16).max(axis=2).argmax(axis=1)
+    within_s = within[rows, setup_i]
+    q_s = q_all[rows, setup_i]
     w = np.full((k, 2, 8), np.nan)
-    idx = np.argwhere(within)
+    idx = np.argwhere(within_s)
     for start in range(0, len(idx), 2048):
         chunk = idx[start:start + 2048]
-        w[tuple(chunk.T)] = robot.manipulability(q_all[tuple(chunk.T)])
+        w[tuple(chunk.T)] = robot.manipulability(q_s[tuple(chunk.T)])
         if progress is not None:
             progress(start + len(chunk), len(idx), "manipulability")
-    score = np.where(within, np.nan_to_num(w, nan=-1.0), -1.0).reshape(k, 16)
+    score = np.where(within_s, np.nan_to_num(w, nan=-1.0), -1.0).reshape(k, 16)
     best = score.argmax(axis=1)
-    best_w = np.maximum(score[np.arange(k), best], 0.0)
+    best_w = np.maximum(score[rows, best], 0.0)
     reachable = (best_w > 0.0) & (best_w >= min_manipulability)
     roll_i, branch = best // 8, best % 8
-    q = np.where(reachable[:, None], q_all.reshape(k, 16, 6)[np.arange(k), best], np.nan)
+    q = np.where(reachable[:, None], q_all[rows, setup_i].reshape(k, 16, 6)[rows, best], np.nan)
     cost = np.full(k, np.inf)
     cost[reachable] = 1.0 / best_w[reachable]
 
-    why = sol.reason.reshape(k, 2)[:, active]
+    why = sol.reason.reshape(k, S, 2)[:, :, active].reshape(k, -1)
     reasons = []
     for i in range(k):
         if reachable[i]:
@@ -98,21 +94,28 @@ def evaluate(views: Viewpoints, cell: Cell, min_manipulability: float = 1e-3, ro
             reasons.append(next((r for r in ("joint limits", "inside shoulder offset", "beyond reach")
                                  if (why[i] == r).all()), "joint limits"))
     counts = {r: reasons.count(r) for r in sorted(set(reasons)) if r}
+    w_in = w_all.reshape(k, S, 16).max(axis=2)
+    reachable_in = (w_in > 0.0) & (w_in >= min_manipulability)
     stats = {
         "candidates": k,
         "reachable": int(reachable.sum()),
         "unreachable_by_reason": counts,
         "roll_180": int((reachable & (roll_i == 1)).sum()),
         "branches": {BRANCHES[b]: int((reachable & (branch == b)).sum()) for b in range(8)},
-        "wrist_singular_viewpoints": int(sol.singular.reshape(k, 16).any(axis=1).sum()),
+        "wrist_singular_viewpoints": int(sol.singular.reshape(k, S * 16).any(axis=1).sum()),
         "seconds": time.perf_counter() - t0,
     }
+    if S > 1:
+        stats["setups"] = S
+        stats["reachable_in_setup"] = [int(reachable_in[:, s].sum()) for s in range(S)]
+        stats["assigned_to_setup"] = [int((reachable & (setup_i == s)).sum()) for s in range(S)]
     stats.update(coverage_of(views, reachable))
-    return Reach(reachable=reachable, q=q, branch=np.where(reachable, branch, -1).astype(np.int64),
+    return Reach(reachable=reachable, setup=np.where(reachable, setup_i, -1).astype(np.int64), q=q,
+                 branch=np.where(reachable, branch, -1).astype(np.int64),
                  roll=np.where(reachable, np.array(ROLLS)[roll_i], np.nan), manipulability=best_w,
-                 cost=cost, T_base_hand=T_base_hand, branch_q=q_all, branch_within=within,
-                 branch_w=w, reasons=tuple(reasons), min_manipulability=min_manipulability,
-                 stats=stats)
+                 cost=cost, T_base_hand=T_base_hand[rows, setup_i], branch_q=q_s,
+                 branch_within=within_s, branch_w=w, reasons=tuple(reasons),
+                 min_manipulability=min_manipulability, stats=stats)
 
 
 def coverage_of(views: Viewpoints, reachable: np.ndarray) -> dict:
@@ -163,5 +166,5 @@ def run(inputs, params, progress) -> Reach:
 @hookimpl
 def workbench_register_stages(register):
     register(Stage(kind="reach", name=NAME, run=run, requires=("viewpoints", "cell"), params=PARAMS,
-                   help="PUMA 560 inverse kinematics of every viewpoint (8 branches, 2 camera rolls), "
+                   help="Inverse kinematics of every viewpoint (every setup, 8 branches, 2 camera rolls), "
                         "best manipulability, cost 1/w."))

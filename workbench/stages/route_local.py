@@ -11,6 +11,8 @@
   the best of them for the rest of the time budget (:func:`workbench.tsp.improve`).
 
 Both use the cost options of :mod:`workbench.stages.route_tlt` (Euclidean or collision-aware).
+With several setups in the cell every stage routes each setup's viewpoints on its own and
+visits the setups in turn (:func:`workbench.setup_route.per_setup`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from ..params import Param
 from ..tsp import greedy_edges, improve, path_length, tour_length
 from ..model import Tour
 from ..route import COST_PARAMS, TLT_PARAMS, make_tour, problem_from, two_level
+from ..setup_route import per_setup
 
 OLT_MAX_DEFAULT = 100
 
@@ -97,6 +100,10 @@ def best_route(cost: np.ndarray, points: np.ndarray, params: dict, progress=None
 
 
 def run_best(inputs, params, progress) -> Tour:
+    return per_setup(_best, inputs, params, progress)
+
+
+def _best(inputs, params, progress) -> Tour:
     prob = problem_from(inputs, params, progress)
     n = len(prob.ids)
     if params["n_p"] < 2:
@@ -142,6 +149,10 @@ def choose_branches(options: list[np.ndarray], move_time) -> tuple[np.ndarray, f
 
 
 def run_joint(inputs, params, progress) -> Tour:
+    return per_setup(_joint, inputs, params, progress)
+
+
+def _joint(inputs, params, progress) -> Tour:
     from ..robot import robot_of  # the robot model is only needed for this stage
 
     reach, views = inputs["reach"], inputs["viewpoints"]
@@ -174,6 +185,10 @@ def run_joint(inputs, params, progress) -> Tour:
 
 
 def run_olt(inputs, params, progress) -> Tour:
+    return per_setup(_olt, inputs, params, progress)
+
+
+def _olt(inputs, params, progress) -> Tour:
     prob = problem_from(inputs, params, progress)
     n = len(prob.ids)
     if n < 2:
@@ -187,7 +202,7 @@ def run_olt(inputs, params, progress) -> Tour:
 
 @hookimpl
 def workbench_register_stages(register):
-    req = ("viewpoints", "selection", "mesh")
+    req = ("viewpoints", "selection", "mesh", "reach")
     register(Stage(kind="route", name="route_best", run=run_best, requires=req, params=BEST_PARAMS,
                    help="Best of TLT, OLT and greedy, improved by 2-opt/Or-opt local search within a budget."))
     register(Stage(kind="route", name="route_joint", run=run_joint,

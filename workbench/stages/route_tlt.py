@@ -1,4 +1,5 @@
-"""Stage ``route_tlt``: the two-level TSP of dissertation 4.3 (see :mod:`workbench.route`)."""
+"""Stage ``route_tlt``: the two-level TSP of dissertation 4.3 (see :mod:`workbench.route`), per setup
+of the cell (:func:`workbench.setup_route.per_setup`)."""
 
 from __future__ import annotations
 
@@ -11,10 +12,15 @@ from ..api import Stage
 from ..errors import InputError
 from ..model import Tour
 from ..route import TLT_PARAMS, make_tour, problem_from, two_level
+from ..setup_route import per_setup
 from ..tsp import path_length
 
 
 def run(inputs, params, progress) -> Tour:
+    return per_setup(_tlt, inputs, params, progress)
+
+
+def _tlt(inputs, params, progress) -> Tour:
     prob = problem_from(inputs, params, progress)
     n = len(prob.ids)
     if params["n_p"] < 2:
@@ -31,6 +37,6 @@ def run(inputs, params, progress) -> Tour:
 
 @hookimpl
 def workbench_register_stages(register):
-    register(Stage(kind="route", name="route_tlt", run=run, requires=("viewpoints", "selection", "mesh"),
+    register(Stage(kind="route", name="route_tlt", run=run, requires=("viewpoints", "selection", "mesh", "reach"),
                    params=TLT_PARAMS,
                    help="Two-level TSP (dissertation 4.3): clustering, inter-group path, Hoogeveen paths."))

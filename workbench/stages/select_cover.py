@@ -12,7 +12,9 @@ Kinematics (3.2): with ``reachable_only`` (the default) candidates the robot can
 the model, so a cell only unreachable candidates cover is reported like an uncoverable one.
 ``weight=kinematic`` is the weighted set cover of eq. 3.14, cost ``1 / w`` with ``w`` the best
 manipulability of the candidate (from the reach stage); ``weight=unit`` asks for the fewest
-viewpoints.
+viewpoints. With several setups in the cell each candidate comes with the setup where its ``w`` is
+best, which is the cover over every reachable (setup, candidate) pair: copies of a candidate in
+other setups cover the same cells at a higher cost.
 """
 
 from __future__ import annotations
@@ -106,6 +108,8 @@ def run(inputs, params, progress) -> Selection:
         "message": result.message,
         "uncovered_cells_by_patch": by_patch,
     }
+    if len(chosen) and reach.setup[chosen].max() > 0:
+        stats["chosen_by_setup"] = np.bincount(np.maximum(reach.setup[chosen], 0)).tolist()
     return Selection(chosen=chosen, method=params["mode"], status=result.status,
                      objective=result.objective, bound=result.bound, gap=result.gap,
                      solver=result.solver, stats=stats)

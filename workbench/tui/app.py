@@ -46,6 +46,9 @@ DEBOUNCE = 0.3
 
 BUNDLED_SAMPLE = Path(__file__).resolve().parents[2] / "sample_parts" / "bpillar.wrl"
 
+SIDEBAR_NARROW, SIDEBAR_WIDE, WIDE_TERMINAL = 36, 44, 110
+"""Sidebar width in columns, below and from the terminal width WIDE_TERMINAL."""
+
 SCREEN_ACTIONS = frozenset({"open", "run", "export", "save_script", "cancel", "help", "focus_pane", "calibrate"})
 """Main-screen actions, disabled while a dialog is open (their keys then reach the dialog)."""
 
@@ -196,6 +199,10 @@ class WorkbenchApp(App):
         while self.busy and time.monotonic() < deadline:
             await asyncio.sleep(0.02)
         return not self.busy
+
+    def on_resize(self, event) -> None:
+        # wide terminals give the sidebar room for longer implementation names
+        self.query_one("#left").styles.width = SIDEBAR_WIDE if event.size.width >= WIDE_TERMINAL else SIDEBAR_NARROW
 
     def on_mount(self) -> None:
         self.sidebar.border_title = "Pipeline"

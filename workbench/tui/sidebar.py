@@ -26,9 +26,17 @@ def format_seconds(seconds: float | None, frozen: bool) -> str:
     return f"{seconds:.2f}" if seconds < 100 else f"{seconds:.0f}"
 
 
+def short_name(kind: str, name: str) -> str:
+    """The implementation name without its kind prefix (``select_min_standoff`` ->
+    ``min_standoff``): the kind stands beside it, and the full name heads the parameters."""
+    prefix = kind + "_"
+    return name[len(prefix):] if name.startswith(prefix) and len(name) > len(prefix) else name
+
+
 def row_text(kind: str, name: str, status: str, seconds: str, width: int) -> Text:
     """One sidebar line, the implementation name cut to what ``width`` leaves."""
     impl_width = max(4, width - KIND_WIDTH - STATUS_WIDTH - SECONDS_WIDTH - 3)
+    name = short_name(kind, name)
     impl = name if len(name) <= impl_width else name[: impl_width - 1] + "…"
     text = Text(no_wrap=True, overflow="crop")
     text.append(f"{kind:<{KIND_WIDTH}.{KIND_WIDTH}}", style="bold")

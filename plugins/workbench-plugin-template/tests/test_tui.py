@@ -80,7 +80,7 @@ async def drive(part: str, keep: np.ndarray, candidates: int) -> None:
     app = WorkbenchApp(None, freeze_times=True, cursor_blink=False, debounce=0.05)
     plugin = next(p for p in app.registry.plugins if p.name == "template")
     assert (plugin.version, plugin.source, plugin.error) == ("0.1.0", "entry point", None)
-    async with app.run_test(size=(100, 34)) as pilot:
+    async with app.run_test(size=(120, 40)) as pilot:
         # open the .tri file: the plugin's reader reads it
         await pilot.press("ctrl+o")
         await pilot.pause()
@@ -154,14 +154,13 @@ async def drive(part: str, keep: np.ndarray, candidates: int) -> None:
         assert app.results.table("viewpoints").row_count == len(keep)
         assert sorted(app.result.artifacts["tour"].order.tolist()) == keep.tolist()
         assert f"{len(keep)} views" in app.status_text
-        # the sidebar line of select is built from the plugin's stage name, cut to the column
-        # like every name longer than it; the panel under it names the stage in full
+        # the sidebar line of select names the plugin's stage without the kind prefix (in full
+        # on a wide terminal); the panel under it names the stage in full
         index = app.sidebar.kinds.index("select")
         width = max(app.sidebar.scrollable_content_region.width, 30)
         line = app.sidebar.get_option_at_index(index).prompt
         assert line == row_text("select", "select_min_standoff", "done", "-", width)
-        shown = str(line).split()[1]
-        assert len(shown) >= 4 and "select_min_standoff".startswith(shown.rstrip("…"))
+        assert str(line).split()[1] == "min_standoff"
         assert app.params.border_title == "select: select_min_standoff"
         assert [(a.do, a.args) for a in app.journal.actions] == [
             ("open", {"path": part}),
