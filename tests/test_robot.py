@@ -216,3 +216,36 @@ def test_vectorised_manipulability_equals_pinocchios():
     # at the singularity |det J| is rounding; pinocchio's sqrt(det(J J^T)) takes its square root
     assert w[:5].max() < 1e-15 and w_pin[:5].max() < 1e-8
     assert robot.manipulability_batch(q.reshape(30, 10, 6)).shape == (30, 10)
+
+
+def test_ik_memo_equals_ik_on_new_repeated_and_mixed_poses(monkeypatch):
+    import workbench.robot as robot_module
+
+    robot = puma560()
+    T = robot.fk_batch(random_q(robot, 300, seed=11))
+    q_ref = np.radians([0.0, -30.0, 60.0, 10.0, 20.0, 30.0])
+    direct = robot.ik(T, q_ref)
+    w_direct = np.zeros(direct.within.shape)
+    w_direct[direct.within] = robot.manipulability_batch(direct.q[direct.within])
+    monkeypatch.setattr(robot_module, "_IK_MEMO", type(robot_module._IK_MEMO)())
+    calls = []
+    solve = Robot.ik
+    monkeypatch.setattr(Robot, "ik", lambda self, T, q_ref=None, **kw: calls.append(len(T)) or solve(self, T, q_ref, **kw))
+
+    def same(got, rows):
+        sol, w = got
+        for name in ("q", "solved", "within", "singular", "reason"):
+            np.testing.assert_array_equal(getattr(sol, name), getattr(direct, name)[rows])
+        np.testing.assert_array_equal(w, w_direct[rows])
+
+    same(robot.ik_memo(T[:200], q_ref), np.arange(200))
+    same(robot.ik_memo(T[100:], q_ref), np.arange(100, 300))  # half new
+    same(robot.ik_memo(T[::-1], q_ref), np.arange(300)[::-1])  # all kept
+    assert calls == [200, 100]
+    # a store too small starts over and still answers right
+    monkeypatch.setattr(robot_module, "_IK_MEMO", type(robot_module._IK_MEMO)())
+    monkeypatch.setattr(robot_module, "IK_MEMO_POSES", 250)
+    monkeypatch.setattr(robot_module._IKStore.__init__, "__defaults__", (250,))
+    same(robot.ik_memo(T[:200], q_ref), np.arange(200))
+    same(robot.ik_memo(T[150:], q_ref), np.arange(150, 300))  # 100 new: 300 > 250, start over
+    same(robot.ik_memo(T, q_ref), np.arange(300))  # more than the store holds: solved directly

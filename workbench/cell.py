@@ -390,9 +390,7 @@ def reachable_views(arm_robot, T_base_part: np.ndarray, T_part_camera: np.ndarra
     lo, hi = arm_robot.reach
     near = np.flatnonzero((dist >= lo - 1e-9) & (dist <= hi + 1e-9))
     if len(near):
-        sol = arm_robot.ik(T[near], q_ref=q_home)
-        w = np.zeros(sol.within.shape)
-        w[sol.within] = arm_robot.manipulability_batch(sol.q[sol.within])
+        _, w = arm_robot.ik_memo(T[near], q_ref=q_home)
         best = np.zeros(2 * k)
         best[near] = w.max(axis=1)
         best = best.reshape(k, 2).max(axis=1)

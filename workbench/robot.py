@@ -70,6 +70,8 @@ its own (``joints.speed_deg_s``). :meth:`Robot.move_time` uses them for joint-in
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -182,6 +184,41 @@ class IKSolutions:
     within: np.ndarray
     singular: np.ndarray
     reason: np.ndarray
+
+
+IK_MEMO_POSES = 100_000
+"""Poses whose IK solutions :meth:`Robot.ik_memo` keeps per arm (about 0.5 kB each); a full
+store starts over."""
+IK_MEMO_ARMS = 4
+_IK_MEMO: OrderedDict = OrderedDict()
+_IK_LOCK = threading.Lock()
+
+
+class _IKStore:
+    """Rows of kept IK results and the pose bytes that index them."""
+
+    def __init__(self, capacity: int = IK_MEMO_POSES):
+        self.capacity = capacity
+        self.index: dict[bytes, int] = {}
+        self.q = np.empty((capacity, 8, 6))
+        self.solved = np.empty((capacity, 8), bool)
+        self.within = np.empty((capacity, 8), bool)
+        self.singular = np.empty((capacity, 8), bool)
+        self.reason = np.empty(capacity, dtype=object)
+        self.w = np.empty((capacity, 8))
+
+    def add(self, keys: list[bytes], sol: "IKSolutions", w: np.ndarray) -> np.ndarray:
+        """Rows given to ``keys``, after the rows in use (the caller makes room)."""
+        n = len(self.index)
+        rows = np.arange(n, n + len(keys))
+        self.q[rows], self.solved[rows], self.within[rows] = sol.q, sol.solved, sol.within
+        self.singular[rows], self.reason[rows], self.w[rows] = sol.singular, sol.reason, w
+        self.index.update(zip(keys, rows.tolist()))
+        return rows
+
+    def take(self, rows: np.ndarray) -> tuple["IKSolutions", np.ndarray]:
+        return (IKSolutions(self.q[rows], self.solved[rows], self.within[rows], self.singular[rows],
+                            self.reason[rows]), self.w[rows])
 
 
 class Robot:
@@ -376,6 +413,39 @@ class Robot:
         dist = np.where(ok, np.abs(cand - q_ref[:, None]), np.inf)
         best = np.take_along_axis(cand, dist.argmin(axis=-1)[..., None], axis=-1)[..., 0]
         return np.where(ok.any(axis=-1), best, q)
+
+    def ik_memo(self, T, q_ref=None) -> tuple[IKSolutions, np.ndarray]:
+        """:meth:`ik` and the vectorised manipulability of every branch within limits
+        (``w : (n, 8)``, 0 elsewhere), each pose's results kept between calls.
+
+        A re-plan after a theta_th change brings back the candidates of every unchanged patch,
+        and the cell's setup screening and the reach stage pose them again: only new poses are
+        solved. The results are identical to :meth:`ik` and :meth:`manipulability_batch` (the
+        same arithmetic per pose).
+        """
+        T = check_poses(T)
+        q_ref = np.zeros(6) if q_ref is None else np.asarray(q_ref, dtype=np.float64).reshape(6)
+        arm_key = b"".join(x.tobytes() for x in (self.d, self.a, self.alpha, self.qlim, q_ref))
+        keys = [t.tobytes() for t in T]
+        with _IK_LOCK:  # held throughout: a concurrent call could reuse the rows
+            store = _IK_MEMO.pop(arm_key, None) or _IKStore()
+            _IK_MEMO[arm_key] = store
+            while len(_IK_MEMO) > IK_MEMO_ARMS:
+                _IK_MEMO.popitem(last=False)
+            rows = np.array([store.index.get(k, -1) for k in keys], dtype=np.int64)
+            missing = np.flatnonzero(rows < 0)
+            if len(store.index) + len(missing) > store.capacity:  # start over
+                store.index.clear()
+                rows[:] = -1
+                missing = np.arange(len(keys))
+            if len(missing):
+                sol = self.ik(T[missing], q_ref)
+                w = np.zeros(sol.within.shape)
+                w[sol.within] = self.manipulability_batch(sol.q[sol.within])
+                if len(missing) > store.capacity:
+                    return sol, w
+                rows[missing] = store.add([keys[i] for i in missing], sol, w)
+            return store.take(rows)
 
     def solve(self, T, q_ref=None, field: str = "T_base_hand") -> tuple[np.ndarray, np.ndarray]:
         """Solutions within limits for one pose: ``(q (s, 6), branch ids (s,))``.

@@ -57,12 +57,11 @@ def evaluate(views: Viewpoints, cell: Cell, min_manipulability: float = 1e-3, ro
     T_part_camera = views.T_part_cameras()[:, None] @ np.stack([roll_matrix(r) for r in ROLLS])  # (k, 2, 4, 4)
     T_base_hand = np.stack([cell.T_base_hand(T_part_camera, s) for s in range(S)], axis=1)  # (k, S, 2, 4, 4)
     active = np.array([r in rolls for r in ROLLS])
-    sol = robot.ik(T_base_hand.reshape(-1, 4, 4), q_ref=cell.q_home)
+    sol, w_batch = robot.ik_memo(T_base_hand.reshape(-1, 4, 4), q_ref=cell.q_home)
     q_all = sol.q.reshape(k, S, 2, 8, 6)
     within = sol.within.reshape(k, S, 2, 8) & active[None, None, :, None]
     # the setup from the vectorised |det J|, then pinocchio's w for that setup's branches
-    w_all = np.zeros((k, S, 2, 8))
-    w_all[within] = robot.manipulability_batch(q_all[within])
+    w_all = np.where(within, w_batch.reshape(k, S, 2, 8), 0.0)
     rows = np.arange(k)
     setup_i = w_all.reshape(k, S, 16).max(axis=2).argmax(axis=1)
     within_s = within[rows, setup_i]
