@@ -46,6 +46,9 @@ DEBOUNCE = 0.3
 
 BUNDLED_SAMPLE = Path(__file__).resolve().parents[2] / "sample_parts" / "bpillar.wrl"
 
+PROGRESS_HZ = 4
+"""Progress reports shown per second while a run is on."""
+
 SIDEBAR_NARROW, SIDEBAR_WIDE, WIDE_TERMINAL = 36, 44, 110
 """Sidebar width in columns, below and from the terminal width WIDE_TERMINAL."""
 
@@ -145,6 +148,7 @@ class WorkbenchApp(App):
         self._run_lock = threading.Lock()
         self._token: object | None = None
         self._progress: Progress | None = None
+        self._last_progress = 0.0  # when the worker last posted a report (monotonic s)
         self._run_pipe: Pipeline | None = None
         self._debounce_timer: Timer | None = None
         self._poll_timer: Timer | None = None
@@ -359,7 +363,12 @@ class WorkbenchApp(App):
 
     def _sink(self, token: object, stage: str, fraction: float, message: str) -> None:
         """Progress sink, called in the worker thread; queues the report without waiting for
-        the screen (``post_message`` is thread-safe), so a busy screen never slows a stage."""
+        the screen (``post_message`` is thread-safe), at most PROGRESS_HZ a second besides
+        warnings and stage ends: each redraw of the status line takes the screen's time."""
+        now = time.monotonic()
+        if 0 <= fraction < 1.0 and now - self._last_progress < 1.0 / PROGRESS_HZ:
+            return
+        self._last_progress = now
         self.post_message(RunProgress(token, stage, fraction, message))
 
     def on_run_progress(self, event: "RunProgress") -> None:

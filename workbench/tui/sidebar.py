@@ -60,18 +60,21 @@ class PipelineSidebar(OptionList):
         self._rows: dict[str, tuple[str, str, str]] = {}
 
     def show(self, rows: dict[str, tuple[str, str, str]]) -> None:
-        """rows : kind -> (implementation, status, seconds text)."""
+        """rows : kind -> (implementation, status, seconds text); only changed lines are redrawn
+        (the app polls this while a run is on, and a redraw takes the screen's time)."""
+        changed = {k for k in self.kinds if rows.get(k) != self._rows.get(k)}
         self._rows = dict(rows)
-        self._redraw()
+        self._redraw(changed)
 
     def on_resize(self) -> None:
-        self._redraw()
+        self._redraw(set(self.kinds))
 
-    def _redraw(self) -> None:
+    def _redraw(self, kinds: set[str]) -> None:
         width = max(self.scrollable_content_region.width, 30)
         for index, kind in enumerate(self.kinds):
-            name, status, seconds = self._rows.get(kind, ("", "pending", "-"))
-            self.replace_option_prompt_at_index(index, row_text(kind, name, status, seconds, width))
+            if kind in kinds:
+                name, status, seconds = self._rows.get(kind, ("", "pending", "-"))
+                self.replace_option_prompt_at_index(index, row_text(kind, name, status, seconds, width))
 
     def status_of(self, kind: str) -> str:
         return self._rows.get(kind, ("", "pending", "-"))[1]
