@@ -56,13 +56,12 @@ def tour_figures(tour, positions: np.ndarray) -> dict:
     blocked, flagged = tour.blocked[moves], tour.flagged[moves]
     has_path = np.array([len(w) > 0 for w in tour.waypoints], bool)[moves]
     detoured = blocked & ~flagged & has_path
-    per_setup = tour.stats.get("by_setup", [tour.stats])
     return {
         "stops": len(tour.order),
         "setups": len(np.unique(tour.setups)) if len(tour.setups) else 1,
         "segments": len(straight),
-        "pairs": sum(s.get("pairs", 0) for s in per_setup),
-        "blocked_pairs": sum(s.get("blocked_pairs", 0) for s in per_setup),
+        "pairs": tour.stats.get("pairs", 0),
+        "blocked_pairs": tour.stats.get("blocked_pairs", 0),
         "blocked": int(blocked.sum()),
         "detoured": int(detoured.sum()),
         "flagged": int(flagged.sum()),
@@ -85,8 +84,7 @@ def part_row(path: Path, use: dict[str, str]) -> dict:
     row["route_s"] = res.records["route"].seconds
     pipe.set("route.check_clearance", "true")
     checked = pipe.run().artifacts["tour"]
-    per_setup = checked.stats.get("by_setup", [checked.stats])
-    row["min_clearance"] = min((s["min_clearance"] for s in per_setup if "min_clearance" in s), default=float("nan"))
+    row["min_clearance"] = checked.stats.get("min_clearance", float("nan"))
     row["flagged_checked"] = int(checked.flagged.sum())
     return row
 

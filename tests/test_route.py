@@ -202,6 +202,53 @@ def test_choose_branches_by_hand():
     assert choice.tolist() == [1, 0, 0] and total == pytest.approx(1.0)
 
 
+def random_options(seed: int, n: int = 7) -> list[np.ndarray]:
+    """1 to 4 random joint vectors (m_i, 6) per viewpoint."""
+    rng = np.random.default_rng(seed)
+    return [rng.uniform(-2.0, 2.0, (rng.integers(1, 5), 6)) for _ in range(n)]
+
+
+def slow_wrist(a, b):
+    return (np.abs(b - a) / np.array([1.0, 1, 1, 2, 2, 2])).max(axis=-1)
+
+
+def test_branch_times_score_orders_like_the_branch_programme():
+    options = random_options(0)
+    times = route_local.BranchTimes(options, slow_wrist)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        order = rng.permutation(7)
+        assert times.total(order) == pytest.approx(
+            route_local.choose_branches([options[i] for i in order], slow_wrist)[1], rel=1e-12)
+    # a splice of positions 2..5 of [virtual, *order, virtual] scores as the order it makes
+    ext = np.concatenate([[7], order, [7]])
+    F, B = times.forward(ext), times.backward(ext)
+    seqs = np.array([ext[2:6][::-1], ext[[3, 2, 5, 4]], ext[2:6]])
+    got = times.spliced(F, B, ext, 2, seqs)
+    want = [times.total(np.concatenate([ext[1:2], s, ext[6:8]])) for s in seqs]
+    assert got == pytest.approx(want, rel=1e-12)
+    assert F[-1].min() == pytest.approx(B[0].min(), rel=1e-12) == pytest.approx(times.total(order), rel=1e-12)
+    least = times.least()
+    a, b = 2, 5
+    assert least[a, b] == pytest.approx(min(slow_wrist(x, y) for x in options[a] for y in options[b]))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_joint_order_search_finds_the_exhaustive_optimum_of_seven_stops(seed):
+    options = random_options(seed)
+    times = route_local.BranchTimes(options, slow_wrist)
+    best = min(times.total(np.array(p)) for p in itertools.permutations(range(7)) if p[0] < p[-1])
+    order, scored, applied = route_local.improve_joint_order(np.arange(7), times, 10**6)
+    assert sorted(order.tolist()) == list(range(7)) and applied >= 1
+    assert times.total(order) == pytest.approx(best, rel=1e-12)
+    assert best < times.total(np.arange(7)) - 1.0
+    # the budget counts scored moves: none allowed leaves the order as it was
+    same, scored, applied = route_local.improve_joint_order(np.arange(7), times, 0)
+    assert same.tolist() == list(range(7)) and scored == applied == 0
+    again = route_local.improve_joint_order(np.arange(7), times, 10**6)[0]
+    assert again.tolist() == order.tolist()
+
+
 def test_route_joint_with_a_reach_stub():
     pytest.importorskip("workbench.stages.reach")
     from workbench.robot import puma560_arm

@@ -117,10 +117,8 @@ def test_joint_time_is_the_sum_of_segment_times_and_the_branch_optimum(runs):
     assert tour.stats["time_chosen_branches"] == pytest.approx(fixed, rel=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="route_joint orders the stops by the reach stage's branches, then "
-                   "re-chooses branches: the default route's order with the same branch programme is "
-                   "quicker on the B-pillar")
 def test_joint_route_beats_the_default_order_with_the_same_branch_choice(runs):
+    """route_joint scores the default route's order with its branch programme among its starts."""
     joint, best = runs
     reach, cell = joint["reach"], joint["cell"]
     assert best["tour"].method.endswith("+improved") and np.isnan(best["tour"].joint_time)
@@ -128,6 +126,9 @@ def test_joint_route_beats_the_default_order_with_the_same_branch_choice(runs):
     assert sorted(best["tour"].order.tolist()) == sorted(joint["tour"].order.tolist())
     default_order = order_time(best["tour"], reach, cell.qd_max)
     assert joint["tour"].joint_time <= default_order + 1e-12
+    # its "spatial" start is the default route's order, setup by setup
+    setups = joint["tour"].stats.get("by_setup", [joint["tour"].stats])
+    assert sum(s["joint_candidates"]["spatial"] for s in setups) == pytest.approx(default_order, rel=1e-12)
 
 
 def test_cli_program_and_joints_follow_the_tour(runs, tmp_path):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from workbench.api import Progress
-from workbench.setup_route import concatenate, per_setup, visit_setups
+from workbench.setup_route import concatenate, merged_stats, per_setup, visit_setups
 from workbench.stages import route_local, route_tlt
 
 from test_route import inputs_for, params_of
@@ -70,6 +70,34 @@ def test_concatenate_sums_lengths_and_times_and_keeps_joint_rows():
     assert [s["setup"] for s in tour.stats["by_setup"]] == [0, 3]
     with pytest.raises(ValueError, match="non-decreasing"):
         type(tour)(**{**tour.__dict__, "setups": np.array([0, 3, 0, 3, 3])}).validate()
+
+
+def test_concatenate_merges_the_setups_stats_by_kind():
+    pts, reach = two_rows()
+    params = params_of(route_local.BEST_PARAMS, cost="euclidean", budget=0.2)
+    a = route_local.run_best({**inputs_for(pts, chosen=[0, 1, 2]), "reach": reach}, params, Progress())
+    b = route_local.run_best({**inputs_for(pts, chosen=[3, 4]), "reach": reach}, params, Progress())
+    c = route_local.run_best({**inputs_for(pts, chosen=[5]), "reach": reach}, params, Progress())
+    per_setup = [
+        {"min_clearance": 0.12, "max_detour": 0.5, "pairs": 3, "blocked_pairs": 1, "seconds": 0.25,
+         "bound_exact": True, "threshold": 0.4, "start": "tlt", "cases": {"start": 1}},
+        {"min_clearance": 0.07, "max_detour": 0.9, "pairs": 1, "blocked_pairs": 0, "seconds": 0.5,
+         "bound_exact": np.bool_(False), "threshold": 0.8, "start": "olt", "extra": 2},
+        {"min_clearance": np.float64(0.3), "pairs": np.int64(0), "seconds": 0.125, "late": 4.0},
+    ]
+    tours = [type(t)(**{**t.__dict__, "stats": st}) for t, st in zip((a, b, c), per_setup)]
+    stats = concatenate(tours, [0, 1, 2]).stats
+    assert stats["min_clearance"] == pytest.approx(0.07)  # the least, not 0.49
+    assert stats["max_detour"] == pytest.approx(0.9)
+    assert stats["pairs"] == 4 and stats["blocked_pairs"] == 1 and stats["seconds"] == pytest.approx(0.875)
+    assert stats["bound_exact"] is False
+    assert stats["extra"] == 2 and stats["late"] == pytest.approx(4.0)  # keys the first setup lacks
+    assert not {"threshold", "start", "cases"} & set(stats)
+    assert [s["setup"] for s in stats["by_setup"]] == [0, 1, 2]
+    assert [s["min_clearance"] for s in stats["by_setup"]] == [0.12, 0.07, 0.3]
+    assert stats["by_setup"][0]["start"] == "tlt" and stats["by_setup"][1]["threshold"] == 0.8
+    assert merged_stats([{"bound_exact": True}, {"bound_exact": True}]) == {"bound_exact": True}
+    assert merged_stats([{"n": 1}, {"n": "one"}]) == {}
 
 
 def test_per_setup_passes_each_setup_its_own_selection():

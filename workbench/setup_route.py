@@ -5,11 +5,13 @@ segment joins the last viewpoint of one setup to the first of the next: the conc
 :class:`~workbench.model.Tour` has a segment of length 0 there (no detour, not blocked), and
 ``Tour.setups`` says which setup every visit belongs to. Each viewpoint's setup is the reach
 stage's choice (``Reach.setup``); chosen viewpoints no setup reaches go with the first setup
-(the program leaves them out).
+(the program leaves them out). The tour's stats merge the setups' (:func:`merged_stats`) and
+keep each setup's own in ``stats["by_setup"]``.
 """
 
 from __future__ import annotations
 
+from numbers import Real
 from typing import Callable
 
 import numpy as np
@@ -23,6 +25,35 @@ def visit_setups(chosen: np.ndarray, reach: Reach | None) -> np.ndarray:
     if reach is None or not len(chosen):
         return np.zeros(len(chosen), np.int64)
     return np.maximum(reach.setup[chosen], 0).astype(np.int64)
+
+
+PER_SETUP_ONLY = frozenset({"threshold"})
+"""Numeric stats that mean nothing over several setups (a clustering distance): by_setup only."""
+
+
+def merged_stats(stats: list[dict]) -> dict:
+    """The stats of several setups' tours as one tour's, over the keys any of them has.
+
+    ``min_*`` take the least value, ``max_*`` the largest, booleans hold when they hold in every
+    setup that has them, other numbers (counts, lengths, seconds) add up. Strings, lists and
+    dicts, and keys whose type differs between setups, are left out (they stay in ``by_setup``).
+    """
+    keys = list(dict.fromkeys(k for s in stats for k in s))
+    out: dict = {}
+    for key in keys:
+        if key in PER_SETUP_ONLY:
+            continue
+        values = [s[key] for s in stats if key in s]
+        if all(isinstance(v, (bool, np.bool_)) for v in values):
+            out[key] = bool(all(values))
+        elif all(isinstance(v, Real) and not isinstance(v, (bool, np.bool_)) for v in values):
+            if key.startswith("min_"):
+                out[key] = min(values)
+            elif key.startswith("max_"):
+                out[key] = max(values)
+            else:
+                out[key] = sum(values)
+    return out
 
 
 def concatenate(tours: list[Tour], setups: list[int]) -> Tour:
@@ -47,11 +78,8 @@ def concatenate(tours: list[Tour], setups: list[int]) -> Tour:
             waypoints.append(np.zeros((0, 3)))
         waypoints.extend(t.waypoints)
     q = np.concatenate([t.q for t in tours]) if all(len(t.q) == len(t.order) for t in tours) else np.zeros((0, 6))
-    stats: dict = {"by_setup": [dict(t.stats, setup=s) for t, s in zip(tours, setups)]}
-    for key in tours[0].stats:
-        values = [t.stats.get(key) for t in tours]
-        if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
-            stats[key] = sum(values)
+    stats = merged_stats([t.stats for t in tours])
+    stats["by_setup"] = [dict(t.stats, setup=s) for t, s in zip(tours, setups)]
     return Tour(order=order, groups=np.concatenate(groups), length=float(sum(t.length for t in tours)),
                 euclidean_length=float(sum(t.euclidean_length for t in tours)), method=tours[0].method,
                 bound=float(sum(t.bound for t in tours)), blocked=joined("blocked", False).astype(bool),
