@@ -1,5 +1,7 @@
 """Pipeline order, parameter fingerprints, caching, validation, cancel."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -177,3 +179,27 @@ def test_reader_parameters_are_read_parameters(tmp_path):
     assert pipe.calls["read"] == 2
     with pytest.raises(ParameterError, match=r"read\.density: 10 is out of range"):
         pipe.set("read.density", 10)
+
+
+def test_a_warm_process_plans_what_a_fresh_one_does():
+    """The per-part memos (view outcomes, IK per pose, ray scenes) never change a result: the
+    floor pan at theta_th 30 after a run at 45 equals a run with every memo emptied."""
+    import workbench.robot as robot_module
+    from workbench.plugins import load_registry
+    from workbench.stages import view_cells
+
+    part = Path(__file__).resolve().parents[1] / "sample_parts" / "floorpan.wrl"
+
+    def plan(warm_first: bool):
+        pipe = Pipeline(load_registry())
+        pipe.open(part)
+        if warm_first:
+            pipe.run("select")
+        pipe.set("merge.theta_th", 30)
+        art = pipe.run("select").artifacts
+        return art["selection"].chosen.tolist(), art["reach"].reachable.tolist(), art["cell"].stats["gains"]
+
+    warm = plan(True)
+    view_cells._MEMO.clear()
+    robot_module._IK_MEMO.clear()
+    assert plan(False) == warm

@@ -238,10 +238,13 @@ def test_ik_memo_equals_ik_on_new_repeated_and_mixed_poses(monkeypatch):
             np.testing.assert_array_equal(getattr(sol, name), getattr(direct, name)[rows])
         np.testing.assert_array_equal(w, w_direct[rows])
 
-    same(robot.ik_memo(T[:200], q_ref), np.arange(200))
+    twice = np.r_[0:50, 0:50]  # a pose asked twice in one call takes two rows
+    same(robot.ik_memo(T[twice], q_ref), twice)
+    same(robot.ik_memo(T[50:200], q_ref), np.arange(50, 200))
+    same(robot.ik_memo(T[:200], q_ref), np.arange(200))  # the first rows were not overwritten
     same(robot.ik_memo(T[100:], q_ref), np.arange(100, 300))  # half new
     same(robot.ik_memo(T[::-1], q_ref), np.arange(300)[::-1])  # all kept
-    assert calls == [200, 100]
+    assert calls == [100, 150, 100]
     # a store too small starts over and still answers right
     monkeypatch.setattr(robot_module, "_IK_MEMO", type(robot_module._IK_MEMO)())
     monkeypatch.setattr(robot_module, "IK_MEMO_POSES", 250)

@@ -199,6 +199,7 @@ class _IKStore:
 
     def __init__(self, capacity: int = IK_MEMO_POSES):
         self.capacity = capacity
+        self.used = 0
         self.index: dict[bytes, int] = {}
         self.q = np.empty((capacity, 8, 6))
         self.solved = np.empty((capacity, 8), bool)
@@ -208,8 +209,10 @@ class _IKStore:
         self.w = np.empty((capacity, 8))
 
     def add(self, keys: list[bytes], sol: "IKSolutions", w: np.ndarray) -> np.ndarray:
-        """Rows given to ``keys``, after the rows in use (the caller makes room)."""
-        n = len(self.index)
+        """Rows given to ``keys``, after the rows in use (the caller makes room). A pose twice
+        in ``keys`` takes two rows; the index keeps the last."""
+        n = self.used
+        self.used += len(keys)
         rows = np.arange(n, n + len(keys))
         self.q[rows], self.solved[rows], self.within[rows] = sol.q, sol.solved, sol.within
         self.singular[rows], self.reason[rows], self.w[rows] = sol.singular, sol.reason, w
@@ -434,8 +437,9 @@ class Robot:
                 _IK_MEMO.popitem(last=False)
             rows = np.array([store.index.get(k, -1) for k in keys], dtype=np.int64)
             missing = np.flatnonzero(rows < 0)
-            if len(store.index) + len(missing) > store.capacity:  # start over
+            if store.used + len(missing) > store.capacity:  # start over
                 store.index.clear()
+                store.used = 0
                 rows[:] = -1
                 missing = np.arange(len(keys))
             if len(missing):
