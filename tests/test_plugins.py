@@ -4,8 +4,6 @@ import sys
 import types
 from importlib.metadata import EntryPoint
 
-import numpy as np
-import pytest
 
 import workbench
 from workbench import hookimpl, plugins

@@ -133,7 +133,7 @@ def test_joint_route_beats_the_default_order_with_the_same_branch_choice(runs):
 
 def test_cli_program_and_joints_follow_the_tour(runs, tmp_path):
     joint, _ = runs
-    tour, cell = joint["tour"], joint["cell"]
+    tour = joint["tour"]
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "workbench.cli", "plan", str(PART), "--use", "route=route_joint",
                         "--out", str(out)], capture_output=True, text=True)

@@ -16,7 +16,8 @@ from textual.widgets import DataTable, Select  # noqa: E402
 from workbench.params import Param  # noqa: E402
 from workbench.tui.app import WorkbenchApp  # noqa: E402
 from workbench.tui.paramspanel import WorkbenchInput  # noqa: E402
-from workbench.tui.sweep import SweepScreen, grid_values, sort_key  # noqa: E402
+from workbench.tui.sorting import sort_key  # noqa: E402
+from workbench.tui.sweep import SweepScreen, grid_values  # noqa: E402
 
 from partdata import THREE_SURFACES  # noqa: E402
 

@@ -280,6 +280,17 @@ class RayTest:
         return ok
 
 
+def view_inputs(inputs: dict, progress) -> tuple[Mesh, Patches, Sensor]:
+    """A view stage's mesh, patches and sensor, after :func:`check_patches`, with the eq. 2.20
+    :func:`flatness_warning` reported through ``progress``."""
+    mesh, patches, sensor = inputs["mesh"], inputs["patches"], inputs["sensor"]
+    check_patches(mesh, patches)
+    warning = flatness_warning(patches, sensor)
+    if warning:
+        progress.warn(warning)
+    return mesh, patches, sensor
+
+
 def viewpoints_of(views: list[tuple[int, View, np.ndarray]], sensor: Sensor, method: str,
                   uncovered_faces: np.ndarray, uncovered_reasons: tuple, stats: dict,
                   **fields) -> Viewpoints:

@@ -76,8 +76,8 @@ from ..geometry import tangent_basis
 from ..model import Mesh, Patch, Viewpoints
 from ..params import Param
 from ..sensor import Sensor
-from ..viewpoint import (RAY_CHUNK, Failure, RayTest, View, check_patches, flatness_warning,
-                         plan_view, polygon_samples, tilted_fronts, viewpoints_of)
+from ..viewpoint import (RAY_CHUNK, Failure, RayTest, View, plan_view, polygon_samples, tilted_fronts,
+                         view_inputs, viewpoints_of)
 
 PARAMS = (
     Param("D_in", "float", 0.1, unit="m", min=0.005, max=2.0,
@@ -499,14 +499,8 @@ _MEMO_LOCK = threading.Lock()
 
 
 def run(inputs, params, progress) -> Viewpoints:
-    mesh: Mesh = inputs["mesh"]
-    patches = inputs["patches"]
-    sensor: Sensor = inputs["sensor"]
     start = time.perf_counter()
-    check_patches(mesh, patches)
-    warning = flatness_warning(patches, sensor)
-    if warning:
-        progress.warn(warning)
+    mesh, patches, sensor = view_inputs(inputs, progress)
     D_in = params["D_in"]
     W_f, L_f, N_f, M_f = _field(sensor, params)
     grids = _grids(mesh, patches, D_in, params)

@@ -46,8 +46,8 @@ from ..bbox import Box
 from ..model import Mesh, Viewpoints
 from ..params import Param
 from ..sensor import Sensor
-from ..viewpoint import (Failure, RayTest, View, check_patches, flatness_warning, plan_view,
-                         polygon_samples, tilted_fronts, viewpoints_of)
+from ..viewpoint import (Failure, RayTest, View, plan_view, polygon_samples, tilted_fronts, view_inputs,
+                         viewpoints_of)
 
 PARAMS = (
     Param("max_depth", "int", 12, min=1, max=30,
@@ -228,14 +228,8 @@ class _Planner:
 
 
 def run(inputs, params, progress) -> Viewpoints:
-    mesh: Mesh = inputs["mesh"]
-    patches = inputs["patches"]
-    sensor: Sensor = inputs["sensor"]
     start = time.perf_counter()
-    check_patches(mesh, patches)
-    warning = flatness_warning(patches, sensor)
-    if warning:
-        progress.warn(warning)
+    mesh, patches, sensor = view_inputs(inputs, progress)
     rays = RayTest(mesh) if params["occlusion"] else None
     planner = _Planner(mesh, sensor, params["max_depth"], rays)
     n = len(patches.patches)

@@ -23,7 +23,7 @@ from ..calib import io as cio
 from ..calib import tasks
 from ..errors import InputError
 from .paramspanel import WorkbenchInput, format_value
-from .sweep import sort_key
+from .sorting import SortsTable
 
 TASKS = (("Tsai camera calibration (RAC)", "tsai"), ("Robot localization (point pairs)", "localize"),
          ("Hand/eye (robot and camera poses)", "handeye"))
@@ -137,7 +137,7 @@ def _is_file(text: str) -> bool:
     return Path(text.strip()).is_file()
 
 
-class CalibScreen(ModalScreen[None]):
+class CalibScreen(SortsTable, ModalScreen[None]):
     """Pick a task, give its files, run (ctrl+r), read the results, write the file (ctrl+s)."""
 
     BINDINGS = [
@@ -472,22 +472,3 @@ class CalibScreen(ModalScreen[None]):
         else:
             self.action_write()
 
-    # -- the residual table ----------------------------------------------------------------------
-    def _apply_sort(self) -> None:
-        column, reverse = self.sort_state
-        self.table.sort(column, key=sort_key, reverse=reverse)
-
-    def sort_by(self, column: str) -> None:
-        """Sort by ``column``; again by the same column reverses the order."""
-        reverse = self.sort_state is not None and self.sort_state == (column, False)
-        self.sort_state = (column, reverse)
-        self._apply_sort()
-
-    def on_data_table_header_selected(self, event: DataTable.HeaderSelected) -> None:
-        event.stop()
-        self.sort_by(event.column_key.value)
-
-    def action_sort(self) -> None:
-        if self.table.row_count:
-            column = self.table.coordinate_to_cell_key(self.table.cursor_coordinate).column_key
-            self.sort_by(column.value)

@@ -19,6 +19,7 @@ from .. import batch
 from ..errors import InputError, WorkbenchError
 from ..params import Param
 from .paramspanel import WorkbenchInput, format_value
+from .sorting import SortsTable
 
 RESULT_COLUMNS = ("patches", "viewpoints", "coverage_percent", "reach_fraction", "route_length",
                   "seconds", "status")
@@ -58,16 +59,6 @@ def grid_values(param: Param, centre: float, step: float, count: int) -> list[fl
     return list(dict.fromkeys(values))
 
 
-def sort_key(text: str) -> tuple:
-    """Numbers before text, numerically; empty cells last."""
-    if text == "":
-        return (2, 0.0, "")
-    try:
-        return (0, float(text), "")
-    except ValueError:
-        return (1, 0.0, text)
-
-
 def cell_text(value: Any) -> str:
     if value is None:
         return ""
@@ -76,7 +67,7 @@ def cell_text(value: Any) -> str:
     return format_value(value)
 
 
-class SweepScreen(ModalScreen[None]):
+class SweepScreen(SortsTable, ModalScreen[None]):
     """Choose up to two parameters, a step and a count each; run; sort; load a row."""
 
     BINDINGS = [
@@ -253,25 +244,6 @@ class SweepScreen(ModalScreen[None]):
         self.app.log_message(f"sweep: {text}")
         self.table.focus()
 
-    # -- table -----------------------------------------------------------------------------
-    def _apply_sort(self) -> None:
-        column, reverse = self.sort_state
-        self.table.sort(column, key=sort_key, reverse=reverse)
-
-    def sort_by(self, column: str) -> None:
-        """Sort by ``column``; again by the same column reverses the order."""
-        reverse = self.sort_state is not None and self.sort_state == (column, False)
-        self.sort_state = (column, reverse)
-        self._apply_sort()
-
-    def on_data_table_header_selected(self, event: DataTable.HeaderSelected) -> None:
-        event.stop()
-        self.sort_by(event.column_key.value)
-
-    def action_sort(self) -> None:
-        if self.table.row_count:
-            column = self.table.coordinate_to_cell_key(self.table.cursor_coordinate).column_key
-            self.sort_by(column.value)
 
     def on_data_table_cell_selected(self, event: DataTable.CellSelected) -> None:
         event.stop()
