@@ -92,6 +92,17 @@ def problem_from(inputs: dict, params: dict, progress) -> Problem:
     return Problem(ids, points, cost, detours, shell, time.perf_counter() - t0, too_close)
 
 
+def clustered_problem(inputs: dict, params: dict, progress, method: str) -> tuple[Problem, Tour | None]:
+    """:func:`problem_from` for a stage that clusters (N_p checked), and the trivial tour when
+    fewer than 2 viewpoints leave nothing to route (else None)."""
+    prob = problem_from(inputs, params, progress)
+    if params["n_p"] < 2:
+        raise InputError(f"N_p must be at least 2 viewpoints per group, got {params['n_p']}", path="route.n_p")
+    n = len(prob.ids)
+    trivial = make_tour(prob, np.arange(n), np.zeros(n, np.int64), method, params) if n < 2 else None
+    return prob, trivial
+
+
 def make_tour(prob: Problem, order: np.ndarray, groups: np.ndarray, method: str, params: dict,
               bound: float = float("nan"), stats: dict | None = None) -> Tour:
     """Tour over local indices ``order`` of ``prob`` with per-segment flags and detours."""

@@ -28,12 +28,11 @@ import numpy as np
 from .. import hookimpl
 from ..api import Stage
 from ..collision import SafetyShell, detour_costs
-from ..errors import InputError
 from ..hoogeveen import hoogeveen_path
 from ..params import Param
 from ..tsp import EPS, euclidean_matrix, greedy_edges, improve, path_length, tour_length
 from ..model import Tour
-from ..route import COST_PARAMS, TLT_PARAMS, make_tour, problem_from, two_level
+from ..route import COST_PARAMS, TLT_PARAMS, clustered_problem, make_tour, problem_from, two_level
 from ..setup_route import per_setup
 
 OLT_MAX_DEFAULT = 100
@@ -123,12 +122,10 @@ def run_best(inputs, params, progress) -> Tour:
 
 
 def _best(inputs, params, progress) -> Tour:
-    prob = problem_from(inputs, params, progress)
+    prob, trivial = clustered_problem(inputs, params, progress, "best")
+    if trivial is not None:
+        return trivial
     n = len(prob.ids)
-    if params["n_p"] < 2:
-        raise InputError(f"N_p must be at least 2 viewpoints per group, got {params['n_p']}", path="route.n_p")
-    if n < 2:
-        return make_tour(prob, np.arange(n), np.zeros(n, np.int64), "best", params)
     t0 = time.perf_counter()
     order, groups, method, stats = best_route(prob.cost, prob.points, params, progress)
     stats["seconds"] = time.perf_counter() - t0

@@ -9,9 +9,8 @@ import numpy as np
 
 from .. import hookimpl
 from ..api import Stage
-from ..errors import InputError
 from ..model import Tour
-from ..route import TLT_PARAMS, make_tour, problem_from, two_level
+from ..route import TLT_PARAMS, clustered_problem, make_tour, two_level
 from ..setup_route import per_setup
 from ..tsp import path_length
 
@@ -21,12 +20,10 @@ def run(inputs, params, progress) -> Tour:
 
 
 def _tlt(inputs, params, progress) -> Tour:
-    prob = problem_from(inputs, params, progress)
+    prob, trivial = clustered_problem(inputs, params, progress, "tlt")
+    if trivial is not None:
+        return trivial
     n = len(prob.ids)
-    if params["n_p"] < 2:
-        raise InputError(f"N_p must be at least 2 viewpoints per group, got {params['n_p']}", path="route.n_p")
-    if n < 2:
-        return make_tour(prob, np.arange(n), np.zeros(n, np.int64), "tlt", params)
     t0 = time.perf_counter()
     order, groups, stats = two_level(prob.cost, prob.points, params["n_g"], params["n_p"], params["n_step"],
                                      params["t0"], params["dp_max"], progress)
