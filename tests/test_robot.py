@@ -224,7 +224,7 @@ def test_ik_memo_equals_ik_on_new_repeated_and_mixed_poses(monkeypatch):
     robot = puma560()
     T = robot.fk_batch(random_q(robot, 300, seed=11))
     q_ref = np.radians([0.0, -30.0, 60.0, 10.0, 20.0, 30.0])
-    direct = robot.ik(T, q_ref)
+    direct = robot.ik(robot_module.snap_poses(T), q_ref)
     w_direct = np.zeros(direct.within.shape)
     w_direct[direct.within] = robot.manipulability_batch(direct.q[direct.within])
     monkeypatch.setattr(robot_module, "_IK_MEMO", type(robot_module._IK_MEMO)())
@@ -244,6 +244,9 @@ def test_ik_memo_equals_ik_on_new_repeated_and_mixed_poses(monkeypatch):
     same(robot.ik_memo(T[:200], q_ref), np.arange(200))  # the first rows were not overwritten
     same(robot.ik_memo(T[100:], q_ref), np.arange(100, 300))  # half new
     same(robot.ik_memo(T[::-1], q_ref), np.arange(300)[::-1])  # all kept
+    nudged = T[:40].copy()
+    nudged[:, :3] = np.nextafter(nudged[:, :3], 9.0)
+    same(robot.ik_memo(nudged, q_ref), np.arange(40))  # an ulp away: the same pose
     assert calls == [100, 150, 100]
     # a store too small starts over and still answers right
     monkeypatch.setattr(robot_module, "_IK_MEMO", type(robot_module._IK_MEMO)())

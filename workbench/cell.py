@@ -375,27 +375,27 @@ def setup_pool(vertices: np.ndarray) -> list[tuple[str, float, np.ndarray]]:
 
 def reachable_views(arm_robot, T_base_part: np.ndarray, T_part_camera: np.ndarray, T_hand_camera: np.ndarray,
                     q_home: np.ndarray, min_manipulability: float = 1e-3) -> np.ndarray:
-    """(k,) bool: camera poses (k, 4, 4) the robot reaches with either roll at ``w >= min``.
+    """(s, k) bool: camera poses (k, 4, 4) that the robot reaches in each of the setups
+    ``T_base_part`` (s, 4, 4) with either roll at ``w >= min``.
 
     The reach stage's test (:mod:`workbench.stages.reach`) with the vectorised manipulability,
-    for screening setups.
+    for screening setups; every pose goes through one IK call.
     """
-    k = len(T_part_camera)
+    s, k = len(T_base_part), len(T_part_camera)
     rolled = T_part_camera[:, None] @ np.stack([roll_matrix(0.0), roll_matrix(math.pi)])
-    T = (T_base_part @ rolled @ inverse(T_hand_camera)).reshape(-1, 4, 4)
-    out = np.zeros(k, bool)
+    T_hand = inverse(T_hand_camera)
+    T = np.stack([(T_bp @ rolled @ T_hand).reshape(-1, 4, 4) for T_bp in T_base_part]).reshape(-1, 4, 4)
     # the wrist centre's distance from the shoulder decides "beyond reach" before any IK
     wrist = T[:, :3, 3] - arm_robot.d[5] * T[:, :3, 2] - [0.0, 0.0, arm_robot.d[0]]
     dist = np.sqrt(np.maximum((wrist ** 2).sum(axis=1) - arm_robot.d[2] ** 2, 0.0))
     lo, hi = arm_robot.reach
     near = np.flatnonzero((dist >= lo - 1e-9) & (dist <= hi + 1e-9))
+    best = np.zeros(len(T))
     if len(near):
         _, w = arm_robot.ik_memo(T[near], q_ref=q_home)
-        best = np.zeros(2 * k)
         best[near] = w.max(axis=1)
-        best = best.reshape(k, 2).max(axis=1)
-        out = (best > 0.0) & (best >= min_manipulability)
-    return out
+    best = best.reshape(s, k, 2).max(axis=2)
+    return (best > 0.0) & (best >= min_manipulability)
 
 
 def cover_universe(views: Viewpoints) -> tuple[list[np.ndarray], np.ndarray]:
@@ -464,8 +464,8 @@ def default_cell(vertices: np.ndarray, name: str = "", arm: Arm | None = None, v
     else:
         robot = kinematics(arm)
         T_part_camera = views.T_part_cameras()
-        masks = np.array([reachable_views(robot, T, T_part_camera, T_hand_camera, arm.q_home, min_manipulability)
-                          for _, _, T in pool])
+        masks = reachable_views(robot, np.stack([T for _, _, T in pool]), T_part_camera, T_hand_camera,
+                                arm.q_home, min_manipulability)
         covers, patch = cover_universe(views)
         chosen, gains = choose_setups(masks, covers, patch, max_setups)
         stats.update(universe="cells" if views.cells else "faces", elements=int(len(patch)), gains=gains)

@@ -160,6 +160,11 @@ def check_poses(T, name: str = "T_base_hand") -> np.ndarray:
     return T
 
 
+def snap_poses(T: np.ndarray) -> np.ndarray:
+    """(n, 4, 4) poses rounded to :data:`IK_MEMO_GRID` (a power of two: the scaling is exact)."""
+    return np.round(T / IK_MEMO_GRID) * IK_MEMO_GRID
+
+
 @dataclass(frozen=True, eq=False)
 class IKSolutions:
     """All eight closed-form branches for ``n`` poses.
@@ -187,6 +192,10 @@ class IKSolutions:
 
 
 IK_MEMO_POSES = 100_000
+IK_MEMO_GRID = 2.0 ** -40
+"""Poses are snapped to this grid (about 1e-12 m and rad) before :meth:`Robot.ik_memo` solves and
+keys them, so that one pose computed along two routes (the cell's setup screening and the reach
+stage multiply the same transforms in another order) is solved once."""
 """Poses whose IK solutions :meth:`Robot.ik_memo` keeps per arm (about 0.5 kB each); a full
 store starts over."""
 IK_MEMO_ARMS = 4
@@ -345,25 +354,45 @@ class Robot:
         """Every closed-form branch for poses ``T`` (n, 4, 4) = T_base_hand (or one (4, 4)).
 
         ``q_ref`` (6,) picks joint 4 at a wrist singularity and joint 6's representative;
-        default zeros. See the module docstring for the method.
+        default zeros. See the module docstring for the method. Poses whose wrist centre is
+        beyond reach or inside the shoulder offset are not solved at all (no branch, none
+        singular).
         """
         T = check_poses(T)
         q_ref = np.zeros(6) if q_ref is None else np.asarray(q_ref, dtype=np.float64).reshape(6)
         n = len(T)
         d1, a2, a3, d3, d4, d6 = self.d[0], self.a[1], self.a[2], self.d[2], self.d[3], self.d[5]
-        R = T[:, :3, :3]
-        p = T[:, :3, 3] - d6 * R[:, :, 2]
+        p = T[:, :3, 3] - d6 * T[:, :3, 2]
         px, py, pz = p[:, 0], p[:, 1], p[:, 2] - d1
-
-        q = np.full((n, 8, 6), np.nan)
         rho2 = px * px + py * py
         inside = rho2 < d3 * d3
         u_abs = np.sqrt(np.maximum(rho2 - d3 * d3, 0.0))
         L = math.hypot(a3, d4)
-        phi = math.atan2(d4, a3)
         cos_arg = (u_abs ** 2 + pz ** 2 - a2 * a2 - a3 * a3 - d4 * d4) / (2 * a2 * L)
         beyond = np.abs(cos_arg) > 1 + 1e-12
+        q = np.full((n, 8, 6), np.nan)
+        solved = np.zeros((n, 8), bool)
+        singular = np.zeros((n, 8), bool)
+        live = np.flatnonzero(~inside & ~beyond)
+        if len(live):
+            q[live], solved[live], singular[live] = self._branches(
+                T[live], px[live], py[live], pz[live], u_abs[live], cos_arg[live], q_ref, singular_tol)
+        within = solved & self.within_limits(q)
+        reason = np.full(n, "", dtype=object)
+        reason[~within.any(axis=1)] = "joint limits"
+        reason[beyond] = "beyond reach"
+        reason[inside] = "inside shoulder offset"
+        return IKSolutions(q=q, solved=solved, within=within, singular=singular, reason=reason)
+
+    def _branches(self, T, px, py, pz, u_abs, cos_arg, q_ref, singular_tol):
+        """(q (m, 8, 6), solved (m, 8), singular (m, 8)) for m poses whose wrist centre the arm
+        reaches: steps 1-3 of the module docstring, each branch checked by FK."""
+        m = len(T)
+        a2, a3, d3, d4 = self.a[1], self.a[2], self.d[2], self.d[3]
+        R = T[:, :3, :3]
+        phi = math.atan2(d4, a3)
         gamma = np.arccos(np.clip(cos_arg, -1.0, 1.0))
+        q = np.full((m, 8, 6), np.nan)
         for arm in (0, 1):
             u = u_abs if arm == 0 else -u_abs
             q1 = np.arctan2(py, px) + np.arctan2(d3, u)
@@ -379,15 +408,15 @@ class Robot:
         R03 = (dh_matrix(q[..., 0], self.d[0], self.a[0], self.alpha[0])
                @ dh_matrix(q[..., 1], self.d[1], self.a[1], self.alpha[1])
                @ dh_matrix(q[..., 2], self.d[2], self.a[2], self.alpha[2]))[..., :3, :3]
-        M = np.einsum("nbji,njk->nbik", R03, R)  # R_3^6 = R03^T R, shape (n, 8, 3, 3)
+        M = np.einsum("nbji,njk->nbik", R03, R)  # R_3^6 = R03^T R, shape (m, 8, 3, 3)
         s5_abs = np.hypot(M[..., 0, 2], M[..., 1, 2])
-        singular_b = s5_abs < singular_tol
+        singular = s5_abs < singular_tol
         q4 = np.arctan2(M[..., 1, 2], M[..., 0, 2])
         q4[:, 4:] += np.pi
-        q4 = np.where(singular_b, q_ref[3], q4)
+        q4 = np.where(singular, q_ref[3], q4)
         c4, s4 = np.cos(q4), np.sin(q4)
         q5 = np.arctan2(-(c4 * M[..., 0, 2] + s4 * M[..., 1, 2]), M[..., 2, 2])
-        q5 = np.where(singular_b, 0.0, q5)
+        q5 = np.where(singular, 0.0, q5)
         N = np.einsum("nbji,nbjk->nbik", _rz(q4) @ _ry(-q5), M)
         q6 = np.arctan2(N[..., 1, 0], N[..., 0, 0])
         q[..., 3], q[..., 4], q[..., 5] = q4, q5, q6
@@ -396,15 +425,10 @@ class Robot:
         T_fk = self.fk_batch(np.nan_to_num(q))
         pos_err = np.linalg.norm(T_fk[..., :3, 3] - T[:, None, :3, 3], axis=-1)
         rot_err = np.abs(T_fk[..., :3, :3] - R[:, None]).max(axis=(-1, -2))
-        solved = (~inside & ~beyond)[:, None] & (pos_err < POSITION_TOL) & (rot_err < ROTATION_TOL)
-        solved[:, 4:] &= ~singular_b[:, 4:]
+        solved = (pos_err < POSITION_TOL) & (rot_err < ROTATION_TOL)
+        solved[:, 4:] &= ~singular[:, 4:]
         q[~solved] = np.nan
-        within = solved & self.within_limits(q)
-        reason = np.full(n, "", dtype=object)
-        reason[~within.any(axis=1)] = "joint limits"
-        reason[beyond] = "beyond reach"
-        reason[inside] = "inside shoulder offset"
-        return IKSolutions(q=q, solved=solved, within=within, singular=singular_b, reason=reason)
+        return q, solved, singular
 
     def _into_limits(self, q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
         """Each angle moved by 2 pi k (k in -2..2) into the limits, nearest ``q_ref``, if possible."""
@@ -423,10 +447,11 @@ class Robot:
 
         A re-plan after a theta_th change brings back the candidates of every unchanged patch,
         and the cell's setup screening and the reach stage pose them again: only new poses are
-        solved. The results are identical to :meth:`ik` and :meth:`manipulability_batch` (the
-        same arithmetic per pose).
+        solved. The results are identical to :meth:`ik` and :meth:`manipulability_batch` of the
+        poses snapped to :data:`IK_MEMO_GRID` (the same arithmetic per pose), whatever was
+        solved before.
         """
-        T = check_poses(T)
+        T = snap_poses(check_poses(T))
         q_ref = np.zeros(6) if q_ref is None else np.asarray(q_ref, dtype=np.float64).reshape(6)
         arm_key = b"".join(x.tobytes() for x in (self.d, self.a, self.alpha, self.qlim, q_ref))
         keys = [t.tobytes() for t in T]

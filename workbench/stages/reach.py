@@ -9,9 +9,10 @@ All ``2 S k`` poses go through one vectorised call of :meth:`workbench.robot.Rob
 closed-form branches each, verified by forward kinematics, filtered by the cell's joint limits;
 ``q_ref`` is the cell's home pose, which fixes joint 4 at a wrist singularity and the
 representative of joint 6). The setup is the one with the largest ``|det J|`` of any branch (vectorised,
-:meth:`~workbench.robot.Robot.manipulability_batch`; ties: the first setup); in it every branch
-within limits gets Yoshikawa's manipulability ``w = sqrt(det(J J^T))`` from pinocchio's
-Jacobian, and the viewpoint keeps the roll and branch with the largest ``w``, and its cost is ``1 / w`` (eq. 3.14). So a
+:meth:`~workbench.robot.Robot.manipulability_batch`, which equals Yoshikawa's
+``w = sqrt(det(J J^T))`` to rounding; ties: the first setup); in it the viewpoint keeps the roll
+and branch with the largest ``w``, whose ``w`` is then taken from pinocchio's Jacobian, and its
+cost is ``1 / w`` (eq. 3.14). So a
 set cover over the candidates picks, for each, its best setup: the same optimum as a cover over
 every reachable (setup, candidate) pair, whose copies of a candidate cover the same cells. A viewpoint whose best ``w`` is below
 ``min_manipulability`` (default 1e-3, i.e. the dissertation's display cost 1000 for "no IK") is
@@ -66,19 +67,18 @@ def evaluate(views: Viewpoints, cell: Cell, min_manipulability: float = 1e-3, ro
     setup_i = w_all.reshape(k, S, 16).max(axis=2).argmax(axis=1)
     within_s = within[rows, setup_i]
     q_s = q_all[rows, setup_i]
-    w = np.full((k, 2, 8), np.nan)
-    idx = np.argwhere(within_s)
-    for start in range(0, len(idx), 2048):
-        chunk = idx[start:start + 2048]
-        w[tuple(chunk.T)] = robot.manipulability(q_s[tuple(chunk.T)])
-        if progress is not None:
-            progress(start + len(chunk), len(idx), "manipulability")
+    w = np.where(within_s, w_all[rows, setup_i], np.nan)
     score = np.where(within_s, np.nan_to_num(w, nan=-1.0), -1.0).reshape(k, 16)
     best = score.argmax(axis=1)
     best_w = np.maximum(score[rows, best], 0.0)
-    reachable = (best_w > 0.0) & (best_w >= min_manipulability)
     roll_i, branch = best // 8, best % 8
-    q = np.where(reachable[:, None], q_all[rows, setup_i].reshape(k, 16, 6)[rows, best], np.nan)
+    q_best = q_s.reshape(k, 16, 6)[rows, best]
+    has = best_w > 0.0
+    best_w[has] = robot.manipulability(q_best[has])  # the chosen branch's w from pinocchio's Jacobian
+    if progress is not None:
+        progress(1, 1, "manipulability")
+    reachable = (best_w > 0.0) & (best_w >= min_manipulability)
+    q = np.where(reachable[:, None], q_best, np.nan)
     cost = np.full(k, np.inf)
     cost[reachable] = 1.0 / best_w[reachable]
 
