@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bbox import Box, bounding_box
+from .bbox import Box, bounding_boxes
 from .errors import InputError
 from .model import Mesh, Patches, Viewpoints
 from .raycast import part_rays
@@ -158,6 +158,22 @@ def standoff_search(box: Box, points: np.ndarray, normals: np.ndarray, sensor: S
     return Standoff(lo, bound_by=CONSTRAINTS[int(np.argmax(lows))])
 
 
+def plan_views(items, sensor: Sensor) -> list[View | Failure]:
+    """:func:`plan_view` of many ``(points, normals, front)`` at once (the boxes in one batch)."""
+    items = [(np.asarray(p, dtype=np.float64).reshape(-1, 3), np.asarray(n, dtype=np.float64).reshape(-1, 3), f)
+             for p, n, f in items]
+    boxes = bounding_boxes([p for p, _, _ in items], [f for _, _, f in items], sensor.aspect)
+    out: list[View | Failure] = []
+    for box, (points, normals, _) in zip(boxes, items):
+        found = standoff_search(box, points, normals, sensor)
+        if found.reason:
+            out.append(Failure(found.reason.split(":", 1)[0], found.reason, box))
+        else:
+            out.append(View(box.center - found.standoff * box.front, box.front, box.up, found.standoff,
+                            found.bound_by, box))
+    return out
+
+
 def plan_view(points: np.ndarray, normals: np.ndarray, front: np.ndarray,
               sensor: Sensor) -> View | Failure:
     """The bounding-box viewpoint of ``points`` seen along ``front``, with no split.
@@ -172,14 +188,7 @@ def plan_view(points: np.ndarray, normals: np.ndarray, front: np.ndarray,
     Returns a :class:`View` at the lowest admissible standoff, or a :class:`Failure` naming the
     constraint (``fov``, ``focus``, ``resolution``) and why.
     """
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    normals = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    box = bounding_box(points, front, sensor.aspect)
-    found = standoff_search(box, points, normals, sensor)
-    if found.reason:
-        return Failure(found.reason.split(":", 1)[0], found.reason, box)
-    return View(box.center - found.standoff * box.front, box.front, box.up, found.standoff,
-                found.bound_by, box)
+    return plan_views([(points, normals, front)], sensor)[0]
 
 
 def polygon_samples(polygons: np.ndarray, count: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -76,8 +76,8 @@ from ..geometry import tangent_basis
 from ..model import Mesh, Patch, Viewpoints
 from ..params import Param
 from ..sensor import Sensor
-from ..viewpoint import (RAY_CHUNK, Failure, RayTest, View, plan_view, polygon_samples, tilted_fronts,
-                         view_inputs, viewpoints_of)
+from ..viewpoint import (RAY_CHUNK, Failure, RayTest, View, plan_view, plan_views, polygon_samples,
+                         tilted_fronts, view_inputs, viewpoints_of)
 
 PARAMS = (
     Param("D_in", "float", 0.1, unit="m", min=0.005, max=2.0,
@@ -390,12 +390,13 @@ class _PatchCells:
         idx = self._gather(self.point_start, block)
         return self.points[idx], self.normals[idx]
 
-    def plan(self, block, sensor: Sensor) -> View | Failure:
-        """The bounding-box viewpoint of ``block``'s pieces along minus their mean normal."""
+    def plan_inputs(self, block) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What :func:`~workbench.viewpoint.plan_view` takes for the bounding-box viewpoint of
+        ``block``'s pieces along minus their mean normal: corners, their normals, front."""
         r0, r1, c0, c1 = block
         s = self.normal_sum.reshape(self.grid.rows, self.grid.columns, 3)[r0:r1 + 1, c0:c1 + 1]
         s = s.sum(axis=(0, 1))
-        return plan_view(*self.corners(block), -s / np.linalg.norm(s), sensor)
+        return (*self.corners(block), -s / np.linalg.norm(s))
 
     def faces(self, block) -> np.ndarray:
         return np.unique(self.pieces.face[self._gather(self.piece_start, block)])
@@ -553,22 +554,28 @@ def run(inputs, params, progress) -> Viewpoints:
     failures = dict(fov=0, focus=0, resolution=0)
     reused = np.zeros(3, np.int64)  # rays, tilts tried, re-aimed: of occlusion outcomes reused
     per_patch, order = [], []
-    for lay, count, (plans, seen) in zip(layouts, n_gs, plans_of):
-        pid = lay.patch.id
+    subpatches = []  # per patch: generating subpatches, the non-empty ones, distinct blocks
+    for lay, (plans, _) in zip(layouts, plans_of):
         subs = generating_subpatches(lay.grid.rows, lay.grid.columns, N_f, M_f)
         blocks = tight_blocks(lay.occupied.reshape(lay.grid.rows, lay.grid.columns), subs)
         nonempty = np.flatnonzero(blocks[:, 0] >= 0)
         _, first = np.unique(blocks[nonempty], axis=0, return_index=True)
-        distinct = blocks[nonempty[np.sort(first)]]
+        subpatches.append((subs, nonempty, [tuple(b) for b in blocks[nonempty[np.sort(first)]].tolist()]))
+    new = [(plans, lay, block) for lay, (plans, _), (_, _, distinct) in zip(layouts, plans_of, subpatches)
+           for block in distinct if block not in plans]
+    if new:
+        tick(f"planning {len(new)} bounding-box viewpoints")
+        for (plans, _, block), view in zip(new, plan_views([lay.plan_inputs(b) for _, lay, b in new], sensor)):
+            plans[block] = view
+    for lay, count, (plans, seen), (subs, nonempty, distinct) in zip(layouts, n_gs, plans_of, subpatches):
+        pid = lay.patch.id
         tick(f"patch {pid + 1}/{n}: planning {len(distinct)} distinct of {count} "
              "generating subpatches")
-        for block in map(tuple, distinct.tolist()):
+        for block in distinct:
             tick()
             key = (pid, block)
             order.append(key)
-            view = plans.get(block)
-            if view is None:
-                view = plans[block] = lay.plan(block, sensor)
+            view = plans[block]
             if isinstance(view, Failure):
                 failures[view.constraint] += 1
                 planned[key] = view.reason

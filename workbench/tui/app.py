@@ -190,6 +190,11 @@ class WorkbenchApp(App):
     def status_text(self) -> str:
         return str(self.query_one("#status", Label).content)
 
+    def set_status(self, text: str) -> None:
+        """Show ``text`` in the status line; its size is fixed by the stylesheet, so no layout
+        pass (which re-arranges the whole screen) follows, however often a run reports."""
+        self.query_one("#status", Label).update(text, layout=False)
+
     @property
     def busy(self) -> bool:
         """A run is queued or running, or an export is due or being written."""
@@ -354,7 +359,7 @@ class WorkbenchApp(App):
         snap = snapshot(self.pipeline)
         progress = Progress(partial(self._sink, token))
         self._token, self._progress, self._run_pipe = token, progress, snap
-        self.query_one("#status", Label).update("running…")
+        self.set_status("running…")
         self.query_one("#progress", ProgressBar).update(progress=0)
         if self._poll_timer is None:
             self._poll_timer = self.sidebar.set_interval(0.1, self.refresh_sidebar)
@@ -379,7 +384,7 @@ class WorkbenchApp(App):
             self.log_message(f"{stage}: {message}")
             return
         if token is self._token and self._progress is not None:  # a report may arrive after the end
-            self.query_one("#status", Label).update(f"{stage} {fraction * 100:3.0f}% {message}")
+            self.set_status(f"{stage} {fraction * 100:3.0f}% {message}")
             self.query_one("#progress", ProgressBar).update(progress=100 * fraction)
 
     def _work(self, token: object, snap: Pipeline, progress: Progress) -> None:
@@ -428,7 +433,7 @@ class WorkbenchApp(App):
         self._show(snap, result, complete=True)
         self.runs_finished += 1
         line = status_line(result.artifacts)
-        self.query_one("#status", Label).update(f"ready: {line}")
+        self.set_status(f"ready: {line}")
         self.query_one("#progress", ProgressBar).update(progress=100)
         took = "" if self.freeze_times else f" in {sum(result.timings.values()):.2f} s"
         self.log_message(f"run finished{took}: {line}")
@@ -452,17 +457,17 @@ class WorkbenchApp(App):
         self.query_one("#progress", ProgressBar).update(progress=0)
         self._drop_pending_export()
         if isinstance(exc, Cancelled):
-            self.query_one("#status", Label).update("cancelled")
+            self.set_status("cancelled")
             self.log_message(f"cancelled: {exc}")
         elif isinstance(exc, PluginError):
-            self.query_one("#status", Label).update(f"failed: {exc.stage or 'a stage'} ({exc.plugin})")
+            self.set_status(f"failed: {exc.stage or 'a stage'} ({exc.plugin})")
             self.log_message(f"error: {exc}")
             self.notify(str(exc), title="Plugin failed", severity="error")
         elif isinstance(exc, InputError):
-            self.query_one("#status", Label).update("failed: bad input")
+            self.set_status("failed: bad input")
             self.show_error(str(exc))
         else:
-            self.query_one("#status", Label).update("failed")
+            self.set_status("failed")
             self.show_error(f"{type(exc).__name__}: {exc}")
 
     def _show(self, snap: Pipeline, result: RunResult, complete: bool) -> None:
@@ -528,7 +533,7 @@ class WorkbenchApp(App):
             return  # the worker stops at the stage's next progress report; _run_failed follows
         self._end_run({})  # nothing will report back: the run was already superseded or not started
         self._drop_pending_export()
-        self.query_one("#status", Label).update("cancelled")
+        self.set_status("cancelled")
         self.log_message("cancelled")
 
     def _drop_pending_export(self) -> None:
@@ -562,7 +567,7 @@ class WorkbenchApp(App):
 
     def _start_export(self, folder: str, render: bool) -> None:
         snap, result = self.result_pipe, self.result
-        self.query_one("#status", Label).update(f"exporting to {folder}…")
+        self.set_status(f"exporting to {folder}…")
         self._exporting += 1
 
         def work() -> None:
@@ -586,7 +591,7 @@ class WorkbenchApp(App):
         for p in paths:
             self.log_message(f"wrote {p}")
         line = status_line(self.result.artifacts) if self.result else ""
-        self.query_one("#status", Label).update(f"exported {len(paths)} files to {folder}: {line}")
+        self.set_status(f"exported {len(paths)} files to {folder}: {line}")
 
     def action_save_script(self) -> None:
         stem = Path(self.pipeline.part.label).name.split(".")[0] if self.pipeline.part else "session"
