@@ -2,8 +2,9 @@
 
 1. 3-D view redraw (render + half-block cells) of a ~5k-triangle part at the view size of an
    80x24 and a 120x40 terminal. Target: at most 50 ms.
-2. Re-plan after a theta_th change on the B-pillar, measured through the app (from the change
-   to the finished run on screen, upstream stages cached). Target: at most 1 s.
+2. Re-plan after a theta_th change on the B-pillar, measured through the app with its default
+   debounce: from the change, made on a settled screen, to the results painted (upstream stages
+   cached). Target: at most 1 s for every change.
 3. Key-to-screen latency while a long stage runs: on large.wrl.gz (158k triangles), during
    the verify of a re-plan, press an orbit key in the 3-D view and time from the press until
    the view has finished the new picture (``View3D.drawn_at``; the compositor writes it to
@@ -55,15 +56,17 @@ async def bench_redraw(part: Path, size: tuple[int, int], repeats: int = 15) -> 
 
 async def bench_replan(values=(30.0, 35.0, 40.0, 25.0, 50.0)) -> tuple[list[float], list[float], dict]:
     """Seconds from a theta_th change to the finished run on screen, and the stage seconds."""
-    app = WorkbenchApp(str(PARTS / "bpillar.wrl"), debounce=0.0)
+    app = WorkbenchApp(str(PARTS / "bpillar.wrl"))
     async with app.run_test(size=(120, 40)) as pilot:
         await _ready(app, pilot)
         before = dict(app.pipeline.calls)
         wall, stages = [], []
         for value in values:
+            await pilot.pause()
             t0 = time.perf_counter()
             assert app.set_param("merge.theta_th", str(value)) is None
             assert await app.wait_idle(60)
+            await pilot.pause()  # the results painted
             wall.append(time.perf_counter() - t0)
             stages.append(sum(r.seconds for r in app.result.records.values() if r.status == "done"))
         reran = {k: app.pipeline.calls[k] - before[k] for k in before}

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.bbox import aspect_rectangle, bounding_box, min_area_rectangle
+from workbench.bbox import aspect_rectangle, aspect_rectangles, bounding_box, bounding_boxes, min_area_rectangle
 
 ANGLES = np.arange(3600) * np.pi / 3600
 
@@ -45,6 +45,30 @@ def test_aspect_rectangle_covers_and_beats_brute_force(points, aspect):
     along, across = extents(points, ANGLES)
     brute = np.maximum(along, aspect * across).min()
     assert length <= brute * (1 + 1e-9) + 1e-12
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(point_sets, min_size=1, max_size=6), st.floats(0.25, 4.0))
+def test_a_batch_of_sets_gives_each_set_its_own_rectangle(sets, aspect):
+    """One batch mixes single points, segments and hulls of any size; each set gets exactly
+    what it gets alone."""
+    sets = sets + [np.c_[np.cos(t), np.sin(t)] for t in [np.linspace(0.0, 6.2, 700)]]
+    center, axis, length, width = aspect_rectangles(sets, aspect)
+    for i, points in enumerate(sets):
+        c, a, L, W = aspect_rectangle(points, aspect)
+        assert np.array_equal(center[i], c) and np.array_equal(axis[i], a)
+        assert (length[i], width[i]) == (L, W)
+
+
+def test_bounding_boxes_equal_one_at_a_time():
+    rng = np.random.default_rng(4)
+    sets = [rng.normal(size=(n, 3)) for n in (1, 2, 9, 80)]
+    fronts = [v / np.linalg.norm(v) for v in rng.normal(size=(4, 3))]
+    for box, pts, front in zip(bounding_boxes(sets, fronts, 4 / 3), sets, fronts):
+        alone = bounding_box(pts, front, 4 / 3)
+        for name in ("center", "front", "right", "up"):
+            assert np.array_equal(getattr(box, name), getattr(alone, name))
+        assert (box.length, box.width, box.depth) == (alone.length, alone.width, alone.depth)
 
 
 @settings(max_examples=300, deadline=None)

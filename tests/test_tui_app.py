@@ -122,17 +122,15 @@ async def test_invalid_theta_is_shown_in_place_and_not_applied_then_valid_reruns
             assert not app.busy
         assert "out of range [0.001, 90] deg" in str(row.error.content)
 
+        before = app.pipeline.fingerprints()
         await submit_param(pilot, "merge.theta_th", "30")
         await pilot.pause()
         assert not row.error.display
-        st = statuses(app)  # before the debounced re-plan starts
+        await settle(pilot)
         now = app.pipeline.fingerprints()
-        changed = {k for k, rec in app.records.items() if rec.fingerprint != now[k]}
+        changed = {k for k in now if now[k] != before[k]}
         assert {"merge", "view", "select", "verify"} <= changed
         assert not changed & {"read", "segment", "adjacency", "sensor"}
-        assert {k for k, v in st.items() if v == "stale"} == changed
-        assert {v for k, v in st.items() if k not in changed} == {"done"}
-        await settle(pilot)
         for kind in calls:
             assert app.pipeline.calls[kind] == calls[kind] + (kind in changed)
         assert statuses(app)["read"] == "cached" and statuses(app)["merge"] == "done"
@@ -142,6 +140,43 @@ async def test_invalid_theta_is_shown_in_place_and_not_applied_then_valid_reruns
         assert app.results.table("patches").row_count == len(expected.artifacts["patches"])
         sets = [a.args for a in app.journal.actions if a.do == "set"]
         assert sets == [{"key": "merge.theta_th", "value": 30.0}]
+
+
+@sync
+async def test_a_change_marks_what_it_changes_stale_before_the_re_plan():
+    app = make_app(debounce=1.0)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot)
+        before = app.pipeline.fingerprints()
+        assert app.set_param("merge.theta_th", "30") is None
+        st = statuses(app)  # no await since: the re-plan has not started
+        now = app.pipeline.fingerprints()
+        changed = {k for k in now if now[k] != before[k]}
+        assert {"merge", "view", "select", "verify"} <= changed
+        assert not changed & {"read", "segment", "adjacency", "sensor"}
+        assert {k for k, v in st.items() if v == "stale"} == changed
+        assert {v for k, v in st.items() if k not in changed} == {"done"}
+        await settle(pilot)
+        assert {v for v in statuses(app).values()} <= {"done", "cached"}
+
+
+@sync
+async def test_a_change_after_a_quiet_spell_re_plans_at_once_a_burst_once_after_its_last():
+    app = make_app(debounce=30.0)  # far longer than a re-plan of this part
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot)
+        merges = app.pipeline.calls["merge"]
+        assert app.set_param("merge.theta_th", "30") is None  # the first change: no debounce
+        assert await app.wait_idle(20)
+        assert app.pipeline.calls["merge"] == merges + 1
+        assert app.set_param("merge.theta_th", "31") is None  # within 30 s of the last: waits
+        assert app.set_param("merge.theta_th", "32") is None
+        assert not await app.wait_idle(1.0)
+        assert app.pipeline.calls["merge"] == merges + 1 and app.stage_rows()["merge"][1] == "stale"
+        app.action_run()  # run now instead of waiting
+        await settle(pilot)
+        assert app.pipeline.calls["merge"] == merges + 2
+        assert math.isclose(math.degrees(app.result.artifacts["patches"].theta_th), 32.0)
 
 
 @sync

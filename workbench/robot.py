@@ -386,13 +386,14 @@ class Robot:
 
     def _branches(self, T, px, py, pz, u_abs, cos_arg, q_ref, singular_tol):
         """(q (m, 8, 6), solved (m, 8), singular (m, 8)) for m poses whose wrist centre the arm
-        reaches: steps 1-3 of the module docstring, each branch checked by FK."""
+        reaches: steps 1-3 of the module docstring for the four arm and elbow branches, their
+        wrist flips ``(q4 + pi, -q5, q6 + pi)``, every branch checked by FK."""
         m = len(T)
         a2, a3, d3, d4 = self.a[1], self.a[2], self.d[2], self.d[3]
         R = T[:, :3, :3]
         phi = math.atan2(d4, a3)
         gamma = np.arccos(np.clip(cos_arg, -1.0, 1.0))
-        q = np.full((m, 8, 6), np.nan)
+        q = np.empty((m, 4, 3))
         for arm in (0, 1):
             u = u_abs if arm == 0 else -u_abs
             q1 = np.arctan2(py, px) + np.arctan2(d3, u)
@@ -401,28 +402,29 @@ class Robot:
                 q3 = -phi + (up_sign if elbow == 0 else -up_sign) * gamma
                 c3, s3 = np.cos(q3), np.sin(q3)
                 q2 = np.arctan2(pz, u) - np.arctan2(a3 * s3 + d4 * c3, a2 + a3 * c3 - d4 * s3)
-                for b in (arm | elbow << 1, arm | elbow << 1 | 4):
-                    q[:, b, 0], q[:, b, 1], q[:, b, 2] = q1, q2, q3
+                b = arm | elbow << 1
+                q[:, b, 0], q[:, b, 1], q[:, b, 2] = q1, q2, q3
 
         # the rotation of T_0^3 = A1 A2 A3 (R_3^6 at q4 = q5 = q6 = 0 is I for these twists)
         R03 = (dh_matrix(q[..., 0], self.d[0], self.a[0], self.alpha[0])
                @ dh_matrix(q[..., 1], self.d[1], self.a[1], self.alpha[1])
                @ dh_matrix(q[..., 2], self.d[2], self.a[2], self.alpha[2]))[..., :3, :3]
-        M = np.einsum("nbji,njk->nbik", R03, R)  # R_3^6 = R03^T R, shape (m, 8, 3, 3)
+        M = np.swapaxes(R03, -1, -2) @ R[:, None]  # R_3^6 = R03^T R, shape (m, 4, 3, 3)
         s5_abs = np.hypot(M[..., 0, 2], M[..., 1, 2])
         singular = s5_abs < singular_tol
-        q4 = np.arctan2(M[..., 1, 2], M[..., 0, 2])
-        q4[:, 4:] += np.pi
-        q4 = np.where(singular, q_ref[3], q4)
+        q4 = np.where(singular, q_ref[3], np.arctan2(M[..., 1, 2], M[..., 0, 2]))
         c4, s4 = np.cos(q4), np.sin(q4)
-        q5 = np.arctan2(-(c4 * M[..., 0, 2] + s4 * M[..., 1, 2]), M[..., 2, 2])
-        q5 = np.where(singular, 0.0, q5)
-        N = np.einsum("nbji,nbjk->nbik", _rz(q4) @ _ry(-q5), M)
+        q5 = np.where(singular, 0.0, np.arctan2(-(c4 * M[..., 0, 2] + s4 * M[..., 1, 2]), M[..., 2, 2]))
+        N = np.swapaxes(_rz(q4) @ _ry(-q5), -1, -2) @ M
         q6 = np.arctan2(N[..., 1, 0], N[..., 0, 0])
-        q[..., 3], q[..., 4], q[..., 5] = q4, q5, q6
+        full = np.empty((m, 8, 6))
+        full[:, :4, :3] = full[:, 4:, :3] = q
+        full[:, :4, 3], full[:, :4, 4], full[:, :4, 5] = q4, q5, q6
+        full[:, 4:, 3], full[:, 4:, 4], full[:, 4:, 5] = q4 + np.pi, -q5, q6 + np.pi
+        singular = np.concatenate([singular, singular], axis=1)
 
-        q = self._into_limits(q, q_ref)
-        T_fk = self.fk_batch(np.nan_to_num(q))
+        q = self._into_limits(full, q_ref)
+        T_fk = self.fk_batch(q)
         pos_err = np.linalg.norm(T_fk[..., :3, 3] - T[:, None, :3, 3], axis=-1)
         rot_err = np.abs(T_fk[..., :3, :3] - R[:, None]).max(axis=(-1, -2))
         solved = (pos_err < POSITION_TOL) & (rot_err < ROTATION_TOL)

@@ -5,13 +5,14 @@ Everything comes from the plugin registry: the sidebar lists every stage kind of
 chosen implementation declares, and the palette offers every implementation. Stages run in
 a thread worker on a snapshot of the pipeline's settings, so the screen never waits for them
 and the user can keep editing; a change cancels the running re-plan and starts a new one
-(debounced). Every user action goes through :class:`workbench.script.Journal`.
+(at once, or debounced when changes come in a burst). Every user action goes through :class:`workbench.script.Journal`.
 """
 
 from __future__ import annotations
 
 import asyncio
 import copy
+import math
 import sys
 import threading
 import time
@@ -42,12 +43,14 @@ from .sidebar import PipelineSidebar, format_seconds
 from .view3d import View3D, scene_from
 
 DEBOUNCE = 0.3
-"""Seconds a parameter change waits for the next one before the re-plan starts."""
+"""A change that follows another within this many seconds waits as long for the next one before
+its re-plan starts (a burst re-plans once, after its last change); a change after a quiet spell
+re-plans at once."""
 
 BUNDLED_SAMPLE = Path(__file__).resolve().parents[2] / "sample_parts" / "bpillar.wrl"
 
-PROGRESS_HZ = 4
-"""Progress reports shown per second while a run is on."""
+PROGRESS_HZ = 5
+"""Times a second the sidebar, status line and progress bar show a running re-plan's state."""
 
 SIDEBAR_NARROW, SIDEBAR_WIDE, WIDE_TERMINAL = 36, 44, 110
 """Sidebar width in columns, below and from the terminal width WIDE_TERMINAL."""
@@ -105,7 +108,7 @@ class WorkbenchApp(App):
     cursor_blink : bool
         Blink the cursor of text inputs (snapshots turn it off).
     debounce : float
-        Seconds a change waits before the re-plan starts.
+        :data:`DEBOUNCE`, for tests.
     """
 
     CSS_PATH = "app.tcss"
@@ -148,7 +151,9 @@ class WorkbenchApp(App):
         self._run_lock = threading.Lock()
         self._token: object | None = None
         self._progress: Progress | None = None
-        self._last_progress = 0.0  # when the worker last posted a report (monotonic s)
+        self._last_change = -math.inf  # when a change last asked for a re-plan (monotonic s)
+        self._latest: tuple | None = None  # the worker's latest progress report
+        self._shown: tuple | None = None  # the report on screen
         self._run_pipe: Pipeline | None = None
         self._debounce_timer: Timer | None = None
         self._poll_timer: Timer | None = None
@@ -340,15 +345,19 @@ class WorkbenchApp(App):
 
     # -- running ---------------------------------------------------------------------------
     def request_run(self, delay: float | None = None) -> None:
-        """Cancel the running re-plan and start a new one after ``delay`` (the debounce)."""
+        """Cancel the running re-plan and start a new one after ``delay``; by default at once
+        after a quiet spell, else after the debounce (see :data:`DEBOUNCE`)."""
         if self.pipeline.part is None:
             return
+        if delay is None:
+            now = time.monotonic()
+            delay = self.debounce if now - self._last_change < self.debounce else 0.0
+            self._last_change = now
         if self._progress is not None:
             self._progress.cancel()
             self._token = None  # the cancelled run's outcome no longer matters
         if self._debounce_timer is not None:
             self._debounce_timer.stop()
-        delay = self.debounce if delay is None else delay
         self._debounce_timer = self.set_timer(max(delay, 0.01), self._start_run)
 
     def _start_run(self) -> None:
@@ -359,22 +368,31 @@ class WorkbenchApp(App):
         snap = snapshot(self.pipeline)
         progress = Progress(partial(self._sink, token))
         self._token, self._progress, self._run_pipe = token, progress, snap
+        self._latest = self._shown = None
         self.set_status("running…")
         self.query_one("#progress", ProgressBar).update(progress=0)
         if self._poll_timer is None:
-            self._poll_timer = self.sidebar.set_interval(0.1, self.refresh_sidebar)
+            self._poll_timer = self.sidebar.set_interval(1.0 / PROGRESS_HZ, self._show_running)
         self.run_worker(partial(self._work, token, snap, progress), thread=True, group="run",
                         exit_on_error=False)
 
     def _sink(self, token: object, stage: str, fraction: float, message: str) -> None:
-        """Progress sink, called in the worker thread; queues the report without waiting for
-        the screen (``post_message`` is thread-safe), at most PROGRESS_HZ a second besides
-        warnings and stage ends: each redraw of the status line takes the screen's time."""
-        now = time.monotonic()
-        if 0 <= fraction < 1.0 and now - self._last_progress < 1.0 / PROGRESS_HZ:
-            return
-        self._last_progress = now
-        self.post_message(RunProgress(token, stage, fraction, message))
+        """Progress sink, called in the worker thread. A warning is queued for the log at once
+        (``post_message`` is thread-safe); a progress report is only kept, for
+        :meth:`_show_running`: every redraw takes the screen's time, and with it the GIL the
+        worker needs."""
+        if fraction < 0:
+            self.post_message(RunProgress(token, stage, fraction, message))
+        else:
+            self._latest = (token, stage, fraction, message)
+
+    def _show_running(self) -> None:
+        """PROGRESS_HZ times a second while a run is on: the sidebar and the latest report."""
+        self.refresh_sidebar()
+        latest = self._latest
+        if latest is not None and latest is not self._shown:
+            self._shown = latest
+            self._on_progress(*latest)
 
     def on_run_progress(self, event: "RunProgress") -> None:
         self._on_progress(event.token, event.stage, event.fraction, event.message)
