@@ -54,7 +54,11 @@ async def bench_redraw(part: Path, size: tuple[int, int], repeats: int = 15) -> 
         return (cols, rows), len(view.scene.faces), statistics.median(times), max(times)
 
 
-async def bench_replan(values=(30.0, 35.0, 40.0, 25.0, 50.0)) -> tuple[list[float], list[float], dict]:
+REPLAN_VALUES = (30.0, 35.0, 40.0, 25.0, 50.0)
+"""theta_th values set in turn, from the default 45 deg."""
+
+
+async def bench_replan(values=REPLAN_VALUES) -> tuple[list[float], list[float], dict]:
     """Seconds from a theta_th change to the finished run on screen, and the stage seconds."""
     app = WorkbenchApp(str(PARTS / "bpillar.wrl"))
     async with app.run_test(size=(120, 40)) as pilot:
@@ -128,6 +132,7 @@ def main() -> int:
     print("re-plan after a theta_th change, bpillar.wrl, through the app")
     print(f"  change -> results on screen: median {med:.3f} s, max {max(wall):.3f} s over {len(wall)} changes "
           f"(target <= {REPLAN_TARGET_S:.0f} s: {ok})")
+    print("  per change: " + ", ".join(f"{v:g} deg {w:.3f} s" for v, w in zip(REPLAN_VALUES, wall)))
     print(f"  of which stage time: median {statistics.median(stages):.3f} s; "
           f"stage executions per kind: {reran}")
 

@@ -211,7 +211,7 @@ class WorkbenchApp(App):
         it in its own event loop); False if still busy after ``timeout`` seconds."""
         deadline = time.monotonic() + timeout
         while self.busy and time.monotonic() < deadline:
-            await asyncio.sleep(0.02)
+            await asyncio.sleep(0.005)
         return not self.busy
 
     def on_resize(self, event) -> None:

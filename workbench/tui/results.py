@@ -8,6 +8,7 @@ patch or viewpoint in the 3-D view.
 from __future__ import annotations
 
 import math
+from functools import partial
 from typing import Any, Callable
 
 import numpy as np
@@ -101,6 +102,7 @@ class ResultsPane(Container):
     def __init__(self, on_highlight: Callable[[str | None], None], *, id: str | None = None):
         super().__init__(id=id)
         self.on_highlight = on_highlight
+        self._unfilled: dict[str, Callable[[], Rows]] = {}  # table -> rows of the latest results
 
     def compose(self):
         with TabbedContent(id="results-tabs", initial="tab-summary"):
@@ -122,27 +124,39 @@ class ResultsPane(Container):
         return self.query_one("#log", RichLog)
 
     def table(self, name: str) -> DataTable:
-        return self.query_one(f"#table-{name}", DataTable)
+        """The table ``name``, holding the latest results."""
+        table = self.query_one(f"#table-{name}", DataTable)
+        rows = self._unfilled.pop(name, None)
+        if rows is not None:
+            _fill(table, rows())
+        return table
 
     def show(self, artifacts: dict, records: dict) -> None:
-        """Fill the tables from a run's artifacts; hide tabs whose artifact is missing."""
-        _fill(self.table("summary"), summary_rows(artifacts, records))
+        """Take a run's artifacts; hide tabs whose artifact is missing. Only the active tab's
+        table is filled now, the others when they are shown or asked for: a re-plan while one
+        tab is open then costs neither the others' rows nor the layout their new sizes need."""
+        self._unfilled = {"summary": lambda: summary_rows(artifacts, records)}
         tabs = self.query_one(TabbedContent)
         for name, build in TABLES.items():
             if name in artifacts:
-                _fill(self.table(name), build(artifacts))
+                self._unfilled[name] = partial(build, artifacts)
                 tabs.show_tab(f"tab-{name}")
             else:
-                self.table(name).clear(columns=True)
+                self.query_one(f"#table-{name}", DataTable).clear(columns=True)
                 tabs.hide_tab(f"tab-{name}")
+        self.active_table()
+
+    def on_tabbed_content_tab_activated(self, event: TabbedContent.TabActivated) -> None:
+        self.active_table()
 
     def activate(self, tab: str) -> None:
         self.query_one(TabbedContent).active = f"tab-{tab}"
 
     def active_table(self) -> DataTable | None:
+        """The active tab's table (filled), None on the log tab."""
         pane = self.query_one(TabbedContent).active_pane
-        tables = list(pane.query(DataTable)) if pane is not None else []
-        return tables[0] if tables else None
+        name = (pane.id or "").removeprefix("tab-") if pane is not None else ""
+        return self.table(name) if pane is not None and pane.query(DataTable) else None
 
     def focus_table(self) -> None:
         """Focus the table of the active tab (the tab bar on the log tab)."""
