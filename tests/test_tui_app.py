@@ -529,3 +529,20 @@ async def test_plugin_problems_are_logged_at_start():
         assert problems == [f"plugin problem: {p}" for p in registry.problems]
         assert any("typo_plugin" in p and "workbench_register_stagez" in p for p in problems)
         assert app.status_text == "no part open: ctrl+o" and not app.busy
+
+
+@sync
+async def test_tables_out_of_sight_are_filled_when_shown():
+    app = make_app()
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot)
+        raw = app.query_one("#table-patches", DataTable)
+        assert app.results.active_table().id == "table-summary"
+        n30 = len(pipeline_result(30.0).artifacts["patches"])
+        assert app.set_param("merge.theta_th", "30") is None
+        await settle(pilot)
+        assert raw.row_count != n30  # still the first run's patches: not on screen
+        app.results.activate("patches")
+        await pilot.pause()
+        assert raw.row_count == n30
+        assert raw.get_row("patch:0")[0] == 0
