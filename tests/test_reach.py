@@ -179,3 +179,21 @@ def test_default_setups_reach_most_hood_patches(hood):
         assert r.manipulability[i] == pytest.approx(max(others), rel=1e-12)
         assert others[r.setup[i]] == pytest.approx(max(others), rel=1e-12)
     assert sum(s["assigned_to_setup"]) == s["reachable"]
+
+
+def test_the_derived_half_turn_roll_gives_the_solved_one(monkeypatch):
+    """With the camera on the approach axis the 180 deg roll is derived from the 0 deg one; the
+    reach of every candidate is what solving both rolls gives."""
+    vertices = np.array([[x, y, z] for x in (-0.4, 0.4) for y in (-0.3, 0.3) for z in (0.0, 0.25)])
+    cell = default_cell(vertices)
+    rng = np.random.default_rng(2)
+    q = rng.uniform(np.radians(-60), np.radians(60), (60, 6))
+    T = camera_poses_at(cell, q)
+    derived = evaluate(views_from_camera_poses(T), cell)
+    monkeypatch.setattr(reach_stage, "camera_on_approach_axis", lambda T: False)
+    solved = evaluate(views_from_camera_poses(T), cell)
+    for name in ("reachable", "setup", "branch", "roll", "branch_within"):
+        np.testing.assert_array_equal(getattr(derived, name), getattr(solved, name))
+    assert np.allclose(derived.manipulability, solved.manipulability, rtol=1e-12)
+    assert np.allclose(derived.branch_w, solved.branch_w, rtol=1e-12, equal_nan=True)
+    assert derived.reasons == solved.reasons and derived.reachable.sum() > 10

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from workbench.errors import InputError
-from workbench.robot import BRANCHES, PUMA560_D1, PUMA560_QD_MAX, Robot, puma560
+from workbench.robot import BRANCHES, PUMA560_D1, PUMA560_QD_MAX, Robot, camera_on_approach_axis, puma560
 
 QZ = np.zeros(6)
 QR = np.array([0, math.pi / 2, -math.pi / 2, 0, 0, 0])
@@ -255,3 +255,41 @@ def test_ik_memo_equals_ik_on_new_repeated_and_mixed_poses(monkeypatch):
     same(robot.ik_memo(T[:200], q_ref), np.arange(200))
     same(robot.ik_memo(T[150:], q_ref), np.arange(150, 300))  # 100 new: 300 > 250, start over
     same(robot.ik_memo(T, q_ref), np.arange(300))  # more than the store holds: solved directly
+
+
+@pytest.mark.parametrize("joint6_deg", [(-266.0, 266.0), (-20.0, 20.0), (100.0, 200.0)])
+def test_half_turned_equals_solving_the_turned_pose(joint6_deg):
+    """Joint 6 turned by pi is the solution of the hand turned half a turn about its z, for wide
+    and narrow joint-6 limits (where only one of the two poses fits)."""
+    robot = puma560()
+    robot.qlim[5] = np.radians(joint6_deg)
+    T = robot.fk_batch(random_q(puma560(), 400, seed=5))
+    half = np.diag([-1.0, -1.0, 1.0, 1.0])  # Rz(pi), exactly
+    q_ref = np.radians([0.0, -30.0, 60.0, 10.0, 20.0, 150.0])
+    sol, w = robot.ik_memo(T, q_ref)
+    got, w_got = robot.half_turned(sol, w, q_ref)
+    want = robot.ik(T @ half, q_ref)
+    w_want = np.zeros(want.within.shape)
+    w_want[want.within] = robot.manipulability_batch(want.q[want.within])
+    for name in ("solved", "within", "singular", "reason"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+    ok = want.solved
+    assert np.allclose(got.q[ok], want.q[ok], atol=1e-9) and np.isnan(got.q[~ok]).all()
+    assert np.allclose(w_got, w_want, rtol=1e-6, atol=1e-10)  # the memo solved snapped poses
+    assert 0 < want.within.sum() < want.solved.sum() or joint6_deg[1] > 200  # the limits bite
+    pairs, w_pairs = robot.ik_memo_rolls(np.stack([T, T @ half], axis=1), q_ref, half_turn=True)
+    np.testing.assert_array_equal(pairs.within[1::2], want.within)
+    np.testing.assert_array_equal(w_pairs[0::2], w)
+
+
+def test_camera_on_approach_axis():
+    T = np.eye(4)
+    T[2, 3] = 0.2
+    assert camera_on_approach_axis(T)
+    T[:2, :2] = [[0.0, -1.0], [1.0, 0.0]]  # turned about z: still on the axis
+    assert camera_on_approach_axis(T)
+    T[0, 3] = 0.01  # off the axis
+    assert not camera_on_approach_axis(T)
+    tilted = np.eye(4)
+    tilted[1:3, 1:3] = [[0.0, -1.0], [1.0, 0.0]]  # looking along the hand's y
+    assert not camera_on_approach_axis(tilted)

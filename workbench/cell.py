@@ -104,7 +104,7 @@ import numpy as np
 
 from .errors import InputError
 from .model import SETUP_TRANSFORMS, Arm, Cell, ProgramSettings, Setup, Viewpoints
-from .robot import kinematics, puma560_arm
+from .robot import camera_on_approach_axis, kinematics, puma560_arm
 from .transforms import inverse, roll_matrix, rotation_error, rpy_matrix, transform
 
 DEFAULT_T_HAND_CAMERA_Z = 0.15
@@ -384,17 +384,17 @@ def reachable_views(arm_robot, T_base_part: np.ndarray, T_part_camera: np.ndarra
     s, k = len(T_base_part), len(T_part_camera)
     rolled = T_part_camera[:, None] @ np.stack([roll_matrix(0.0), roll_matrix(math.pi)])
     T_hand = inverse(T_hand_camera)
-    T = np.stack([(T_bp @ rolled @ T_hand).reshape(-1, 4, 4) for T_bp in T_base_part]).reshape(-1, 4, 4)
+    T = np.stack([T_bp @ rolled @ T_hand for T_bp in T_base_part]).reshape(-1, 2, 4, 4)
     # the wrist centre's distance from the shoulder decides "beyond reach" before any IK
-    wrist = T[:, :3, 3] - arm_robot.d[5] * T[:, :3, 2] - [0.0, 0.0, arm_robot.d[0]]
-    dist = np.sqrt(np.maximum((wrist ** 2).sum(axis=1) - arm_robot.d[2] ** 2, 0.0))
+    wrist = T[..., :3, 3] - arm_robot.d[5] * T[..., :3, 2] - [0.0, 0.0, arm_robot.d[0]]
+    dist = np.sqrt(np.maximum((wrist ** 2).sum(axis=-1) - arm_robot.d[2] ** 2, 0.0))
     lo, hi = arm_robot.reach
-    near = np.flatnonzero((dist >= lo - 1e-9) & (dist <= hi + 1e-9))
+    near = np.flatnonzero(((dist >= lo - 1e-9) & (dist <= hi + 1e-9)).any(axis=1))
     best = np.zeros(len(T))
     if len(near):
-        _, w = arm_robot.ik_memo(T[near], q_ref=q_home)
-        best[near] = w.max(axis=1)
-    best = best.reshape(s, k, 2).max(axis=2)
+        _, w = arm_robot.ik_memo_rolls(T[near], q_home, camera_on_approach_axis(T_hand_camera))
+        best[near] = w.reshape(-1, 2, 8).max(axis=(1, 2))
+    best = best.reshape(s, k)
     return (best > 0.0) & (best >= min_manipulability)
 
 

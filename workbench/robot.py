@@ -34,10 +34,12 @@ strings (``run``, ``lun``, ``rdn`` ... ``ldf``); the labels agree with his (test
    whose arm plane is mirrored), and
    ``q2 = atan2(v, u) - atan2(a3 s3 + d4 c3, a2 + a3 c3 - d4 s3)``.
 3. ``R_3^6 = R_0^3(q1..q3)^T R = Rz(q4) Ry(-q5) Rz(q6)`` (its third column is
-   ``(-c4 s5, -s4 s5, c5)``, 0-based indices): ``q4 = atan2(R12, R02)`` (no flip, ``q5 <= 0``)
-   or ``+ pi`` (flip), ``q5 = atan2(-(c4 R02 + s4 R12), R22)``, and ``q6`` from what remains,
+   ``(-c4 s5, -s4 s5, c5)``, 0-based indices): ``q4 = atan2(R12, R02)`` (no flip, ``q5 <= 0``),
+   ``q5 = atan2(-(c4 R02 + s4 R12), R22)``, and ``q6`` from what remains,
    ``Rz(q6) = (Rz(q4) Ry(-q5))^T R_3^6``, so the product is exact whatever rounding went into
-   ``q4``.
+   ``q4``. The flip is ``(q4 + pi, -q5, q6 + pi)``, the same rotation.
+
+Poses whose wrist centre is out of reach are not solved at all.
 
 **Wrist singularity.** When ``|sin q5|`` falls below ``singular_tol`` (default 1e-9: the axis
 of joint 6 is then that of joint 4 to within 1e-9 rad), only ``q4 + q6`` is determined. We
@@ -158,6 +160,13 @@ def check_poses(T, name: str = "T_base_hand") -> np.ndarray:
         raise ValueError(f"{name}[{bad[0]}] is not a rigid transform (rotation not orthonormal "
                          f"with det +1, or last row not 0 0 0 1)")
     return T
+
+
+def camera_on_approach_axis(T_hand_camera: np.ndarray, tol: float = 1e-12) -> bool:
+    """Whether the camera's optical axis is the hand's approach axis (z): then rolling the camera
+    half a turn turns the hand half a turn about its own z (:meth:`Robot.half_turned`)."""
+    T = np.asarray(T_hand_camera, dtype=np.float64)
+    return bool(abs(T[2, 2] - 1.0) <= tol and abs(T[0, 3]) <= tol and abs(T[1, 3]) <= tol)
 
 
 def snap_poses(T: np.ndarray) -> np.ndarray:
@@ -477,6 +486,54 @@ class Robot:
                     return sol, w
                 rows[missing] = store.add([keys[i] for i in missing], sol, w)
             return store.take(rows)
+
+    def half_turned(self, sol: IKSolutions, w: np.ndarray, q_ref=None) -> tuple[IKSolutions, np.ndarray]:
+        """The solutions of the poses ``T Rz(pi)``, the hand turned half a turn about its approach
+        axis, from ``sol`` and ``w`` (n, 8), those of ``T`` from :meth:`ik_memo`: every branch
+        with joint 6 turned by pi into its limits nearest ``q_ref[5]``, the rest unchanged.
+
+        Exact for this arm: its last DH row (``a6 = 0``, ``alpha6 = 0``) makes
+        ``T_0^6(q6 + pi) = T_0^6(q6) Rz(pi)``, and ``|det J|`` does not depend on q6.
+        """
+        q_ref = np.zeros(6) if q_ref is None else np.asarray(q_ref, dtype=np.float64).reshape(6)
+        q = sol.q.copy()
+        turned = (q[..., 5] + np.pi + np.pi) % (2 * np.pi) - np.pi
+        cand = turned[..., None] + 2 * np.pi * np.arange(-2, 3)
+        lo, hi = self.qlim[5, 0] - 1e-12, self.qlim[5, 1] + 1e-12
+        ok = (cand >= lo) & (cand <= hi)
+        dist = np.where(ok, np.abs(cand - q_ref[5]), np.inf)
+        best = np.take_along_axis(cand, dist.argmin(axis=-1)[..., None], axis=-1)[..., 0]
+        q[..., 5] = np.where(ok.any(axis=-1), best, turned)
+        within = sol.solved & self.within_limits(q)
+        reason = sol.reason.copy()
+        kinematic = (reason == "") | (reason == "joint limits")
+        reason[kinematic] = np.where(within[kinematic].any(axis=1), "", "joint limits")
+        w_turned = np.where(within & sol.within, w, 0.0)
+        newly = within & ~sol.within  # w (n, 8) is 0 outside the limits: computed for these
+        if newly.any():
+            w_turned[newly] = self.manipulability_batch(q[newly])
+        return IKSolutions(q=q, solved=sol.solved, within=within, singular=sol.singular,
+                           reason=reason), w_turned
+
+    def ik_memo_rolls(self, T, q_ref=None, half_turn: bool = False) -> tuple[IKSolutions, np.ndarray]:
+        """:meth:`ik_memo` of pose pairs ``T`` (n, 2, 4, 4), flattened to 2n poses in order.
+
+        With ``half_turn`` the second pose of each pair is the first turned half a turn about the
+        hand's approach axis (the camera rolled 180 deg, when it sits on that axis: see
+        :func:`camera_on_approach_axis`), and its solutions come from :meth:`half_turned` instead
+        of a second solve.
+        """
+        T = np.asarray(T, dtype=np.float64)
+        if not half_turn:
+            return self.ik_memo(T.reshape(-1, 4, 4), q_ref)
+        sol, w = self.ik_memo(T[:, 0], q_ref)
+        turned, w_turned = self.half_turned(sol, w, q_ref)
+
+        def pairs(a, b):
+            return np.stack([a, b], axis=1).reshape(-1, *a.shape[1:])
+
+        return IKSolutions(*(pairs(getattr(sol, f), getattr(turned, f))
+                             for f in ("q", "solved", "within", "singular", "reason"))), pairs(w, w_turned)
 
     def solve(self, T, q_ref=None, field: str = "T_base_hand") -> tuple[np.ndarray, np.ndarray]:
         """Solutions within limits for one pose: ``(q (s, 6), branch ids (s,))``.

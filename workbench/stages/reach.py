@@ -8,7 +8,9 @@ optical axis (the image turns upside down, what it covers does not change), the 
 All ``2 S k`` poses go through one vectorised call of :meth:`workbench.robot.Robot.ik` (eight
 closed-form branches each, verified by forward kinematics, filtered by the cell's joint limits;
 ``q_ref`` is the cell's home pose, which fixes joint 4 at a wrist singularity and the
-representative of joint 6). The setup is the one with the largest ``|det J|`` of any branch (vectorised,
+representative of joint 6). When the camera sits on the hand's approach axis, as in the default
+cell, the 180 deg roll only turns joint 6 by pi, and those ``S k`` poses are derived instead
+(:meth:`~workbench.robot.Robot.half_turned`). The setup is the one with the largest ``|det J|`` of any branch (vectorised,
 :meth:`~workbench.robot.Robot.manipulability_batch`, which equals Yoshikawa's
 ``w = sqrt(det(J J^T))`` to rounding; ties: the first setup); in it the viewpoint keeps the roll
 and branch with the largest ``w``, whose ``w`` is then taken from pinocchio's Jacobian, and its
@@ -34,7 +36,7 @@ from .. import hookimpl
 from ..api import Stage
 from ..model import Cell, Reach, Viewpoints
 from ..params import Param
-from ..robot import BRANCHES, robot_of
+from ..robot import BRANCHES, camera_on_approach_axis, robot_of
 from ..transforms import roll_matrix
 
 NAME = "reach"
@@ -58,7 +60,8 @@ def evaluate(views: Viewpoints, cell: Cell, min_manipulability: float = 1e-3, ro
     T_part_camera = views.T_part_cameras()[:, None] @ np.stack([roll_matrix(r) for r in ROLLS])  # (k, 2, 4, 4)
     T_base_hand = np.stack([cell.T_base_hand(T_part_camera, s) for s in range(S)], axis=1)  # (k, S, 2, 4, 4)
     active = np.array([r in rolls for r in ROLLS])
-    sol, w_batch = robot.ik_memo(T_base_hand.reshape(-1, 4, 4), q_ref=cell.q_home)
+    half_turn = camera_on_approach_axis(cell.T_hand_camera) and ROLLS == (0.0, np.pi)
+    sol, w_batch = robot.ik_memo_rolls(T_base_hand.reshape(-1, 2, 4, 4), cell.q_home, half_turn)
     q_all = sol.q.reshape(k, S, 2, 8, 6)
     within = sol.within.reshape(k, S, 2, 8) & active[None, None, :, None]
     # the setup from the vectorised |det J|, then pinocchio's w for that setup's branches
