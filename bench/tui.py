@@ -3,8 +3,9 @@
 1. 3-D view redraw (render + half-block cells) of a ~5k-triangle part at the view size of an
    80x24 and a 120x40 terminal. Target: at most 50 ms.
 2. Re-plan after a theta_th change on the B-pillar, measured through the app with its default
-   debounce: from the change, made on a settled screen, to the results painted (upstream stages
-   cached). Target: at most 1 s for every change.
+   debounce: from the change, made on a settled screen, to the end of the first screen refresh
+   after the run (the results painted; upstream stages cached). Target: at most 1 s for every
+   change.
 3. Key-to-screen latency while a long stage runs: on large.wrl.gz (158k triangles), during
    the verify of a re-plan, press an orbit key in the 3-D view and time from the press until
    the view has finished the new picture (``View3D.drawn_at``; the compositor writes it to
@@ -58,20 +59,39 @@ REPLAN_VALUES = (30.0, 35.0, 40.0, 25.0, 50.0)
 """theta_th values set in turn, from the default 45 deg."""
 
 
+def _paint_log(app: WorkbenchApp) -> list[tuple[int, float]]:
+    """(runs finished when it began, end time) of each screen refresh from now on."""
+    log: list[tuple[int, float]] = []
+    screen = app.screen
+    refresh = screen._compositor_refresh
+
+    def logged() -> None:
+        runs = app.runs_finished
+        refresh()
+        log.append((runs, time.perf_counter()))
+
+    screen._compositor_refresh = logged
+    return log
+
+
 async def bench_replan(values=REPLAN_VALUES) -> tuple[list[float], list[float], dict]:
-    """Seconds from a theta_th change to the finished run on screen, and the stage seconds."""
+    """Seconds from a theta_th change to the end of the first screen refresh after the run (the
+    results painted), and the stage seconds."""
     app = WorkbenchApp(str(PARTS / "bpillar.wrl"))
     async with app.run_test(size=(120, 40)) as pilot:
         await _ready(app, pilot)
         before = dict(app.pipeline.calls)
+        painted = _paint_log(app)
         wall, stages = [], []
         for value in values:
             await pilot.pause()
+            runs = app.runs_finished
             t0 = time.perf_counter()
             assert app.set_param("merge.theta_th", str(value)) is None
             assert await app.wait_idle(60)
-            await pilot.pause()  # the results painted
-            wall.append(time.perf_counter() - t0)
+            while not any(r > runs for r, _ in painted):
+                await asyncio.sleep(0.001)
+            wall.append(next(t for r, t in painted if r > runs) - t0)
             stages.append(sum(r.seconds for r in app.result.records.values() if r.status == "done"))
         reran = {k: app.pipeline.calls[k] - before[k] for k in before}
         return wall, stages, reran

@@ -436,12 +436,14 @@ async def test_cancel_and_a_new_change_cancel_the_running_stage():
         assert statuses(app)["select"] == "done"
         assert "patches" in app.result.artifacts and not app.result_complete
 
-        # a change while verify runs, then escape before its re-plan starts: nothing is left
+        # a burst of changes while verify runs, then escape before the burst's re-plan starts
+        # (the first change's re-plan, started at once, is superseded): nothing is left
         assert app.set_param("merge.theta_th", "35") is None
         t0 = time.monotonic()
         while statuses(app)["verify"] != "running" and time.monotonic() - t0 < 10:
             await pilot.pause(0.05)
         assert app.set_param("merge.theta_th", "40") is None
+        assert app.set_param("merge.theta_th", "41") is None  # within the debounce: waits
         app.action_cancel()
         assert not app.busy and app.status_text == "cancelled"
         await settle(pilot)
@@ -449,7 +451,7 @@ async def test_cancel_and_a_new_change_cancel_the_running_stage():
         while slow.cancelled < 3 and time.monotonic() - t0 < 10:
             await pilot.pause(0.05)
         assert slow.cancelled == 3
-        assert statuses(app)["merge"] == "stale"  # theta_th 40 has not been planned
+        assert statuses(app)["merge"] == "stale"  # theta_th 41 has not been planned
 
 
 @sync

@@ -358,7 +358,11 @@ class WorkbenchApp(App):
             self._token = None  # the cancelled run's outcome no longer matters
         if self._debounce_timer is not None:
             self._debounce_timer.stop()
-        self._debounce_timer = self.set_timer(max(delay, 0.01), self._start_run)
+            self._debounce_timer = None
+        if delay > 0:
+            self._debounce_timer = self.set_timer(delay, self._start_run)
+        else:
+            self._start_run()
 
     def _start_run(self) -> None:
         self._debounce_timer = None
