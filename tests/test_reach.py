@@ -197,3 +197,19 @@ def test_the_derived_half_turn_roll_gives_the_solved_one(monkeypatch):
     assert np.allclose(derived.manipulability, solved.manipulability, rtol=1e-12)
     assert np.allclose(derived.branch_w, solved.branch_w, rtol=1e-12, equal_nan=True)
     assert derived.reasons == solved.reasons and derived.reachable.sum() > 10
+
+
+def test_setup_screening_is_the_same_with_the_derived_roll(monkeypatch):
+    import workbench.cell as cell_module
+
+    vertices = np.array([[x, y, z] for x in (-0.4, 0.4) for y in (-0.3, 0.3) for z in (0.0, 0.25)])
+    cell = default_cell(vertices)
+    rng = np.random.default_rng(3)
+    T = camera_poses_at(cell, rng.uniform(np.radians(-70), np.radians(70), (80, 6)))
+    pool = np.stack([T for _, _, T in cell_module.setup_pool(vertices)])
+    robot = puma560()
+    derived = cell_module.reachable_views(robot, pool, T, cell.T_hand_camera, cell.q_home)
+    monkeypatch.setattr(cell_module, "camera_on_approach_axis", lambda T: False)
+    solved = cell_module.reachable_views(robot, pool, T, cell.T_hand_camera, cell.q_home)
+    np.testing.assert_array_equal(derived, solved)
+    assert 0 < derived.sum() < derived.size

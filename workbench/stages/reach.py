@@ -41,6 +41,9 @@ from ..transforms import roll_matrix
 
 NAME = "reach"
 ROLLS = (0.0, np.pi)
+TIE_DIGITS = 12
+"""Manipulabilities equal to this many decimals tie; the first setup, roll and branch wins, so
+rounding noise does not pick between a wrist flip and its twin."""
 
 PARAMS = (
     Param("min_manipulability", "float", 1e-3, min=0.0, max=1.0,
@@ -67,12 +70,13 @@ def evaluate(views: Viewpoints, cell: Cell, min_manipulability: float = 1e-3, ro
     # the setup from the vectorised |det J|, then pinocchio's w for that setup's branches
     w_all = np.where(within, w_batch.reshape(k, S, 2, 8), 0.0)
     rows = np.arange(k)
-    setup_i = w_all.reshape(k, S, 16).max(axis=2).argmax(axis=1)
+    # equal w to TIE (a wrist flip and its twin have the same |det J|): the first setup, roll, branch
+    setup_i = np.round(w_all.reshape(k, S, 16).max(axis=2), TIE_DIGITS).argmax(axis=1)
     within_s = within[rows, setup_i]
     q_s = q_all[rows, setup_i]
     w = np.where(within_s, w_all[rows, setup_i], np.nan)
     score = np.where(within_s, np.nan_to_num(w, nan=-1.0), -1.0).reshape(k, 16)
-    best = score.argmax(axis=1)
+    best = np.round(score, TIE_DIGITS).argmax(axis=1)
     best_w = np.maximum(score[rows, best], 0.0)
     roll_i, branch = best // 8, best % 8
     q_best = q_s.reshape(k, 16, 6)[rows, best]
