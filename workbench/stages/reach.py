@@ -8,15 +8,16 @@ optical axis (the image turns upside down, what it covers does not change), the 
 All ``2 S k`` poses go through one vectorised call of :meth:`workbench.robot.Robot.ik` (eight
 closed-form branches each, verified by forward kinematics, filtered by the cell's joint limits;
 ``q_ref`` is the cell's home pose, which fixes joint 4 at a wrist singularity and the
-representative of joint 6). When the camera sits on the hand's approach axis, as in the default
-cell, the 180 deg roll only turns joint 6 by pi, and those ``S k`` poses are derived instead
-(:meth:`~workbench.robot.Robot.half_turned`). The setup is the one with the largest ``|det J|`` of any branch (vectorised,
-:meth:`~workbench.robot.Robot.manipulability_batch`, which equals Yoshikawa's
-``w = sqrt(det(J J^T))`` to rounding; ties: the first setup); in it the viewpoint keeps the roll
-and branch with the largest ``w``, whose ``w`` is then taken from pinocchio's Jacobian, and its
-cost is ``1 / w`` (eq. 3.14). So a
-set cover over the candidates picks, for each, its best setup: the same optimum as a cover over
-every reachable (setup, candidate) pair, whose copies of a candidate cover the same cells. A viewpoint whose best ``w`` is below
+representative of joint 6). When the camera sits on the hand's approach axis, as in the
+default cell, the 180 deg roll only turns joint 6 by pi, and those ``S k`` poses are derived
+instead (:meth:`~workbench.robot.Robot.half_turned`). The setup is the one with the largest
+``|det J|`` of any branch (vectorised, :meth:`~workbench.robot.Robot.manipulability_batch`,
+which equals Yoshikawa's ``w = sqrt(det(J J^T))`` to rounding; ties to :data:`TIE_DIGITS`: the
+first setup); in it the viewpoint keeps the roll and branch with the largest ``w`` (ties: the
+first), whose ``w`` is then taken from pinocchio's Jacobian, and its cost is ``1 / w``
+(eq. 3.14). So a set cover over the candidates picks, for each, its best setup: the same
+optimum as a cover over every reachable (setup, candidate) pair, whose copies of a candidate
+cover the same cells. A viewpoint whose best ``w`` is below
 ``min_manipulability`` (default 1e-3, i.e. the dissertation's display cost 1000 for "no IK") is
 not reachable: near a singularity the arm cannot follow small corrections.
 
@@ -67,10 +68,9 @@ def evaluate(views: Viewpoints, cell: Cell, min_manipulability: float = 1e-3, ro
     sol, w_batch = robot.ik_memo_rolls(T_base_hand.reshape(-1, 2, 4, 4), cell.q_home, half_turn)
     q_all = sol.q.reshape(k, S, 2, 8, 6)
     within = sol.within.reshape(k, S, 2, 8) & active[None, None, :, None]
-    # the setup from the vectorised |det J|, then pinocchio's w for that setup's branches
+    # the setup and branch from the vectorised |det J|, then pinocchio's w for the chosen branch
     w_all = np.where(within, w_batch.reshape(k, S, 2, 8), 0.0)
     rows = np.arange(k)
-    # equal w to TIE (a wrist flip and its twin have the same |det J|): the first setup, roll, branch
     setup_i = np.round(w_all.reshape(k, S, 16).max(axis=2), TIE_DIGITS).argmax(axis=1)
     within_s = within[rows, setup_i]
     q_s = q_all[rows, setup_i]

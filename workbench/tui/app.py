@@ -5,7 +5,8 @@ Everything comes from the plugin registry: the sidebar lists every stage kind of
 chosen implementation declares, and the palette offers every implementation. Stages run in
 a thread worker on a snapshot of the pipeline's settings, so the screen never waits for them
 and the user can keep editing; a change cancels the running re-plan and starts a new one
-(at once, or debounced when changes come in a burst). Every user action goes through :class:`workbench.script.Journal`.
+(at once, or debounced when changes come in a burst). Every user action goes through
+:class:`workbench.script.Journal`.
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ def status_line(artifacts: dict) -> str:
 
 
 class RunProgress(Message):
-    """A stage's progress report, posted from the worker thread."""
+    """A stage's warning (``fraction < 0``), posted from the worker thread."""
 
     def __init__(self, token: object, stage: str, fraction: float, message: str):
         super().__init__()
