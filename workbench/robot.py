@@ -441,14 +441,15 @@ class Robot:
         q[~solved] = np.nan
         return q, solved, singular
 
-    def _into_limits(self, q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
-        """Each angle moved by 2 pi k (k in -2..2) into the limits, nearest ``q_ref``, if possible."""
+    def _into_limits(self, q: np.ndarray, q_ref: np.ndarray, joints: slice = slice(None)) -> np.ndarray:
+        """Each angle of ``joints`` (``q`` holds those columns) moved by 2 pi k (k in -2..2) into
+        the limits, nearest ``q_ref``, if possible."""
         q = (q + np.pi) % (2 * np.pi) - np.pi
         shifts = 2 * np.pi * np.arange(-2, 3)
-        cand = q[..., None] + shifts  # (..., 6, 5)
-        lo, hi = self.qlim[:, 0, None] - 1e-12, self.qlim[:, 1, None] + 1e-12
+        cand = q[..., None] + shifts  # (..., j, 5)
+        lo, hi = self.qlim[joints, 0, None] - 1e-12, self.qlim[joints, 1, None] + 1e-12
         ok = (cand >= lo) & (cand <= hi)
-        dist = np.where(ok, np.abs(cand - q_ref[:, None]), np.inf)
+        dist = np.where(ok, np.abs(cand - q_ref[joints, None]), np.inf)
         best = np.take_along_axis(cand, dist.argmin(axis=-1)[..., None], axis=-1)[..., 0]
         return np.where(ok.any(axis=-1), best, q)
 
@@ -497,13 +498,7 @@ class Robot:
         """
         q_ref = np.zeros(6) if q_ref is None else np.asarray(q_ref, dtype=np.float64).reshape(6)
         q = sol.q.copy()
-        turned = (q[..., 5] + np.pi + np.pi) % (2 * np.pi) - np.pi
-        cand = turned[..., None] + 2 * np.pi * np.arange(-2, 3)
-        lo, hi = self.qlim[5, 0] - 1e-12, self.qlim[5, 1] + 1e-12
-        ok = (cand >= lo) & (cand <= hi)
-        dist = np.where(ok, np.abs(cand - q_ref[5]), np.inf)
-        best = np.take_along_axis(cand, dist.argmin(axis=-1)[..., None], axis=-1)[..., 0]
-        q[..., 5] = np.where(ok.any(axis=-1), best, turned)
+        q[..., 5:] = self._into_limits(q[..., 5:] + np.pi, q_ref, slice(5, 6))
         within = sol.solved & self.within_limits(q)
         reason = sol.reason.copy()
         kinematic = (reason == "") | (reason == "joint limits")
