@@ -60,6 +60,14 @@ async def run_screen(pilot, screen: CalibScreen) -> None:
     await wait_for(pilot, lambda: screen.finished > before, "the calibration")
 
 
+async def open_localization(pilot) -> CalibScreen:
+    """The calibration screen, set to localize base.txt against world.txt."""
+    screen = await open_from_palette(pilot)
+    screen.query_one("#calib-task", Select).value = "localize"
+    fill(screen, base="base.txt", world="world.txt")
+    return screen
+
+
 def fill(screen: CalibScreen, **values) -> None:
     for name, value in values.items():
         widget = screen.query_one(f"#calib-{name.replace('_', '-')}")
@@ -200,9 +208,7 @@ def test_handeye_tabb_merges_into_the_file_as_the_cli(realdata, tmp_path, monkey
     async def drive():
         app = make_app()
         async with app.run_test(size=(100, 30)) as pilot:
-            screen = await open_from_palette(pilot)
-            screen.query_one("#calib-task", Select).value = "localize"
-            fill(screen, base="base.txt", world="world.txt")
+            screen = await open_localization(pilot)
             await run_screen(pilot, screen)
             await pilot.press("ctrl+s")  # T_world_base from localization first
             await pilot.pause()
@@ -306,9 +312,7 @@ def test_cancel_drops_the_running_result(tmp_path, monkeypatch):
     async def drive():
         app = make_app()
         async with app.run_test(size=(100, 30)) as pilot:
-            screen = await open_from_palette(pilot)
-            screen.query_one("#calib-task", Select).value = "localize"
-            fill(screen, base="base.txt", world="world.txt")
+            screen = await open_localization(pilot)
             await pilot.press("ctrl+r")
             await wait_for(pilot, started.is_set, "the worker")
             assert screen.running

@@ -64,8 +64,8 @@ def evaluate(views: Viewpoints, cell: Cell, min_manipulability: float = 1e-3, ro
     T_part_camera = views.T_part_cameras()[:, None] @ np.stack([roll_matrix(r) for r in ROLLS])  # (k, 2, 4, 4)
     T_base_hand = np.stack([cell.T_base_hand(T_part_camera, s) for s in range(S)], axis=1)  # (k, S, 2, 4, 4)
     active = np.array([r in rolls for r in ROLLS])
-    half_turn = camera_on_approach_axis(cell.T_hand_camera) and ROLLS == (0.0, np.pi)
-    sol, w_batch = robot.ik_memo_rolls(T_base_hand.reshape(-1, 2, 4, 4), cell.q_home, half_turn)
+    sol, w_batch = robot.ik_memo_rolls(T_base_hand.reshape(-1, 2, 4, 4), cell.q_home,
+                                       camera_on_approach_axis(cell.T_hand_camera))
     q_all = sol.q.reshape(k, S, 2, 8, 6)
     within = sol.within.reshape(k, S, 2, 8) & active[None, None, :, None]
     # the setup and branch from the vectorised |det J|, then pinocchio's w for the chosen branch
