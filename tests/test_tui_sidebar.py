@@ -30,3 +30,31 @@ def test_the_sidebar_widens_on_wide_terminals():
 
     assert asyncio.run(width((80, 24))) == SIDEBAR_NARROW
     assert asyncio.run(width((120, 40))) == SIDEBAR_WIDE
+
+
+
+
+def test_rows_follow_the_scrollbar_as_it_comes_and_goes():
+    """Ten rows show twelve kinds, so the sidebar has a scrollbar, and its columns come off the
+    rows (the seconds column stays on screen). The scrollbar comes and goes without a resize:
+    the rows still follow it."""
+
+    def lines(sidebar):
+        return (sidebar.show_vertical_scrollbar, sidebar.scrollable_content_region.width,
+                {len(option.prompt.plain) for option in sidebar.options})
+
+    async def widths():
+        app = WorkbenchApp(None)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.pause()
+            seen = [lines(app.sidebar)]
+            for overflow in ("hidden", "auto"):
+                app.sidebar.styles.overflow_y = overflow
+                await pilot.pause()
+                seen.append(lines(app.sidebar))
+            return seen
+
+    (bar, width, rows), (bar_off, width_off, rows_off), again = asyncio.run(widths())
+    assert bar and not bar_off and again == (bar, width, rows)
+    assert width_off > width
+    assert rows == {width - 1} and rows_off == {width_off - 1}

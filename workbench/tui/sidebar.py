@@ -69,6 +69,10 @@ class PipelineSidebar(OptionList):
     def on_resize(self) -> None:
         self._redraw(set(self.kinds))
 
+    def watch_show_vertical_scrollbar(self) -> None:
+        # The scrollbar takes its columns without a resize, and lines cut for the old width crop.
+        self._redraw(set(self.kinds))
+
     def _redraw(self, kinds: set[str]) -> None:
         width = max(self.scrollable_content_region.width, 30)
         for index, kind in enumerate(self.kinds):
