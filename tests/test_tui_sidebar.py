@@ -32,8 +32,6 @@ def test_the_sidebar_widens_on_wide_terminals():
     assert asyncio.run(width((120, 40))) == SIDEBAR_WIDE
 
 
-
-
 def test_rows_follow_the_scrollbar_as_it_comes_and_goes():
     """Ten rows show twelve kinds, so the sidebar has a scrollbar, and its columns come off the
     rows (the seconds column stays on screen). The scrollbar comes and goes without a resize:

@@ -201,12 +201,12 @@ class IKSolutions:
 
 
 IK_MEMO_POSES = 100_000
+"""Poses whose IK solutions :meth:`Robot.ik_memo` keeps per arm (about 0.5 kB each); a full
+store starts over."""
 IK_MEMO_GRID = 2.0 ** -40
 """Poses are snapped to this grid (about 1e-12 m and rad) before :meth:`Robot.ik_memo` solves and
 keys them, so that one pose computed along two routes (the cell's setup screening and the reach
 stage multiply the same transforms in another order) is solved once."""
-"""Poses whose IK solutions :meth:`Robot.ik_memo` keeps per arm (about 0.5 kB each); a full
-store starts over."""
 IK_MEMO_ARMS = 4
 _IK_MEMO: OrderedDict = OrderedDict()
 _IK_LOCK = threading.Lock()

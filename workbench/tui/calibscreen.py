@@ -471,4 +471,3 @@ class CalibScreen(SortsTable, ModalScreen[None]):
             self.action_run_calibration()
         else:
             self.action_write()
-
